@@ -1,0 +1,19 @@
+"""mjtrunk: predictive simulation of human trunk movement in MuJoCo.
+
+A reimplementation, and extension, of the stability-based dynamic trunk model
+of Vakilzadeh et al. (2015, J Forensic Biomed 4:119): a ball-joint inverted
+pendulum at L5/S1 driven by 18 Hill-type muscles on spatial tendons.
+
+Modules, lowest first (nothing lower imports anything higher): ``model`` ->
+``trajectory``, ``inverse``, ``stability``, ``activation`` -> ``spindle``,
+``simulate`` -> ``experiments``, ``report`` -> ``cli``, ``env``, ``render``,
+``sweep``.
+"""
+
+import os as _os
+
+# MUJOCO_GL is read once, when mujoco is imported: default to headless EGL, but
+# never override the user's choice.
+_os.environ.setdefault("MUJOCO_GL", "egl")
+
+__version__ = "0.1.0"

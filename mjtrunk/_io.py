@@ -1,0 +1,44 @@
+"""Atomic file output: results are written to a temporary file and renamed."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import pathlib
+import tempfile
+from typing import Any, Iterable, Sequence
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> pathlib.Path:
+  """Write ``text`` to ``path`` via a temporary file in the same folder."""
+  path = pathlib.Path(path)
+  path.parent.mkdir(parents=True, exist_ok=True)
+  fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+  try:
+    with os.fdopen(fd, "w", newline="") as f:
+      f.write(text)
+    os.replace(tmp, path)
+  except BaseException:
+    pathlib.Path(tmp).unlink(missing_ok=True)
+    raise
+  return path
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any) -> pathlib.Path:
+  return write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def csv_text(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+  """CSV text of a header and rows (floats in repr precision)."""
+  buf = io.StringIO()
+  writer = csv.writer(buf, lineterminator="\n")
+  writer.writerow(header)
+  for row in rows:
+    writer.writerow([repr(float(v)) if isinstance(v, float) else v for v in row])
+  return buf.getvalue()
+
+
+def write_csv_atomic(path: str | os.PathLike, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> pathlib.Path:
+  return write_text_atomic(path, csv_text(header, rows))

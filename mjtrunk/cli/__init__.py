@@ -1,0 +1,64 @@
+"""The ``mjtrunk`` command line.
+
+Each subcommand lives in its own module of this package and exposes
+``register(subparsers)``, which adds its parser and sets ``func`` to a handler
+``handler(args) -> int``. Bad input raises :class:`mjtrunk.errors.InputError`
+(or a missing file), which is printed as one line with exit code 2; numerical
+trouble exits with code 1 and the time at which it happened.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from mjtrunk.errors import InputError, NumericalError
+
+# Subcommand modules, in the order ``mjtrunk --help`` lists them.
+COMMANDS = ("model", "trajectory", "activations", "stiffness", "simulate", "run", "reproduce",
+            "render", "sweep", "doctor")
+
+
+class _Parser(argparse.ArgumentParser):
+  """argparse with usage errors as a single line and exit code 2."""
+
+  def error(self, message):
+    self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+  parser = _Parser(prog="mjtrunk", description="Predictive simulation of human trunk movement in MuJoCo.")
+  from mjtrunk import __version__
+  parser.add_argument("--version", action="version", version=f"mjtrunk {__version__}")
+  subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+  subparsers.required = True
+  for name in COMMANDS:
+    try:
+      module = importlib.import_module(f"mjtrunk.cli.{name}_cmd")
+    except ModuleNotFoundError as e:
+      if e.name == f"mjtrunk.cli.{name}_cmd":
+        continue  # not built yet
+      raise
+    module.register(subparsers)
+  return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = build_parser()
+  args = parser.parse_args(argv)
+  try:
+    return int(args.func(args) or 0)
+  except (InputError, FileNotFoundError) as e:
+    print(f"mjtrunk {args.command}: error: {e}", file=sys.stderr)
+    return 2
+  except NumericalError as e:
+    print(f"mjtrunk {args.command}: numerical failure: {e}", file=sys.stderr)
+    return 1
+  except KeyboardInterrupt:
+    print(f"mjtrunk {args.command}: interrupted; nothing half-written was kept", file=sys.stderr)
+    return 130
+
+
+if __name__ == "__main__":
+  sys.exit(main())

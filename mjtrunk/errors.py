@@ -1,0 +1,22 @@
+"""Exceptions with messages meant for users.
+
+``InputError`` is bad input: its message is one line naming the field and what
+is allowed; the CLI prints it and exits with code 2. ``NumericalError`` is
+numerical trouble (NaN, divergence, solver failure, MuJoCo warning) and
+carries the simulated time at which it happened.
+"""
+
+from __future__ import annotations
+
+
+class InputError(ValueError):
+  """Invalid user input; ``str(error)`` names the field and the allowed values."""
+
+
+class NumericalError(RuntimeError):
+  """Numerical trouble at simulated time ``time_s`` (s)."""
+
+  def __init__(self, message: str, time_s: float | None = None):
+    self.time_s = time_s
+    where = f" at t = {time_s:.4f} s" if time_s is not None else ""
+    super().__init__(f"{message}{where}")

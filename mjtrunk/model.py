@@ -1,0 +1,379 @@
+"""The trunk model: loading, postures and named muscle kinematics.
+
+Conventions (used throughout mjtrunk):
+
+* Frame: origin at the L5/S1 joint centre, x anterior, y left, z up; SI units,
+  radians.
+* Posture as three Cardan angles ``(flexion, lateral_bending, axial_twist)``:
+  the trunk orientation is ``R = R_y(flexion) @ R_x(lateral_bending) @
+  R_z(axial_twist)`` (intrinsic y-x'-z''). Flexion is positive about +y (the
+  head moves anterior), lateral bending positive about +x (towards the right),
+  twist positive about +z (towards the left). A posture may also be a unit
+  quaternion ``(w, x, y, z)``.
+* The ball joint's ``qvel`` and ``qacc`` are the trunk's angular velocity and
+  acceleration in the trunk (child body) frame, MuJoCo's convention.
+* Moment arms are moments about L5/S1 per newton of muscle tension, i.e.
+  ``-dl/dq``; ``frame="pelvis"`` expresses them along the pelvis axes, so a
+  positive y component is a flexion moment.
+* Muscle force is affine in activation:
+  ``actuator_force = gain(l, v) * act + bias(l)`` (both negative: muscles
+  pull), from MuJoCo's ``mju_muscleGain`` / ``mju_muscleBias``.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import mujoco
+import numpy as np
+
+from mjtrunk import mjcf
+from mjtrunk.errors import InputError
+
+GRAVITY_M_S2 = 9.81
+ACTIVATION_TIME_CONSTANTS_S = (0.01, 0.04)
+"""Activation / deactivation time constants of the optional first-order dynamics."""
+
+
+# --------------------------------------------------------------------------
+# Postures: Cardan angles <-> ball joint.
+# --------------------------------------------------------------------------
+
+def _rot_x(a):
+  c, s = np.cos(a), np.sin(a)
+  z, o = np.zeros_like(a), np.ones_like(a)
+  return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2)
+
+
+def _rot_y(a):
+  c, s = np.cos(a), np.sin(a)
+  z, o = np.zeros_like(a), np.ones_like(a)
+  return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
+
+
+def _rot_z(a):
+  c, s = np.cos(a), np.sin(a)
+  z, o = np.zeros_like(a), np.ones_like(a)
+  return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+
+
+def _check_angles(angles, field="angles") -> np.ndarray:
+  angles = np.asarray(angles, dtype=float)
+  if angles.ndim == 0 or angles.shape[-1] != 3:
+    raise InputError(f"{field}: expected 3 Cardan angles (flexion, lateral bending, twist) in rad, "
+                     f"got shape {angles.shape}")
+  if not np.all(np.isfinite(angles)):
+    raise InputError(f"{field}: angles must be finite numbers")
+  return angles
+
+
+def cardan_to_matrix(angles) -> np.ndarray:
+  """Rotation matrices of Cardan postures: ``(..., 3)`` rad -> ``(..., 3, 3)``."""
+  a = _check_angles(angles)
+  return _rot_y(a[..., 0]) @ _rot_x(a[..., 1]) @ _rot_z(a[..., 2])
+
+
+def cardan_to_ball(angles, rates=None, accelerations=None):
+  """Convert Cardan angles and their derivatives to ball-joint coordinates.
+
+  Args:
+    angles: ``(..., 3)`` flexion, lateral bending, twist, rad.
+    rates: ``(..., 3)`` their time derivatives, rad/s (default zero).
+    accelerations: ``(..., 3)`` their second derivatives, rad/s^2 (default zero).
+
+  Returns:
+    ``(qpos, qvel, qacc)``: unit quaternions ``(..., 4)`` (w, x, y, z), and the
+    trunk-frame angular velocity ``(..., 3)`` rad/s and angular acceleration
+    ``(..., 3)`` rad/s^2.
+  """
+  a = _check_angles(angles)
+  rates = np.zeros_like(a) if rates is None else _check_angles(rates, "rates")
+  accelerations = np.zeros_like(a) if accelerations is None else _check_angles(accelerations, "accelerations")
+  flex, lat, twist = a[..., 0], a[..., 1], a[..., 2]
+  h = 0.5 * np.stack([flex, lat, twist], -1)
+  # q = q_y(flex) * q_x(lat) * q_z(twist).
+  cy, sy = np.cos(h[..., 0]), np.sin(h[..., 0])
+  cx, sx = np.cos(h[..., 1]), np.sin(h[..., 1])
+  cz, sz = np.cos(h[..., 2]), np.sin(h[..., 2])
+  qyx = np.stack([cy * cx, cy * sx, sy * cx, -sy * sx], -1)
+  w, x, y, z = (qyx[..., i] for i in range(4))
+  qpos = np.stack([w * cz - z * sz, x * cz + y * sz, y * cz - x * sz, z * cz + w * sz], -1)
+
+  # Body-frame angular velocity: w = u1 * flex' + u2 * lat' + u3 * twist'.
+  rz_t = np.swapaxes(_rot_z(twist), -1, -2)
+  rx_t = np.swapaxes(_rot_x(lat), -1, -2)
+  e_x = np.broadcast_to([1.0, 0.0, 0.0], a.shape)
+  e_y = np.broadcast_to([0.0, 1.0, 0.0], a.shape)
+  e_z = np.broadcast_to([0.0, 0.0, 1.0], a.shape)
+  rxt_ey = np.einsum("...ij,...j->...i", rx_t, e_y)
+  u1 = np.einsum("...ij,...j->...i", rz_t, rxt_ey)
+  u2 = np.einsum("...ij,...j->...i", rz_t, e_x)
+  d_flex, d_lat, d_twist = rates[..., 0:1], rates[..., 1:2], rates[..., 2:3]
+  qvel = u1 * d_flex + u2 * d_lat + e_z * d_twist
+  # d(R^T)/dt = -[omega]x R^T for each elementary rotation.
+  du1 = -d_twist * np.cross(e_z, u1) - d_lat * np.einsum(
+      "...ij,...j->...i", rz_t, np.cross(e_x, rxt_ey))
+  du2 = -d_twist * np.cross(e_z, u2)
+  qacc = (u1 * accelerations[..., 0:1] + u2 * accelerations[..., 1:2] + e_z * accelerations[..., 2:3]
+          + du1 * d_flex + du2 * d_lat)
+  return qpos, qvel, qacc
+
+
+def quat_to_cardan(quat) -> np.ndarray:
+  """Cardan angles ``(..., 3)`` rad of unit quaternions ``(..., 4)`` (w, x, y, z)."""
+  q = np.asarray(quat, dtype=float)
+  q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+  w, x, y, z = (q[..., i] for i in range(4))
+  # R = Ry Rx Rz: R[1,2] = -sin(lat); R[0,2] = cos(lat) sin(flex); R[1,0] = cos(lat) sin(twist).
+  r02 = 2 * (x * z + w * y)
+  r22 = 1 - 2 * (x * x + y * y)
+  r12 = 2 * (y * z - w * x)
+  r10 = 2 * (x * y + w * z)
+  r11 = 1 - 2 * (x * x + z * z)
+  lat = np.arcsin(np.clip(-r12, -1.0, 1.0))
+  return np.stack([np.arctan2(r02, r22), lat, np.arctan2(r10, r11)], -1)
+
+
+def posture_to_qpos(posture) -> np.ndarray:
+  """A posture (3 Cardan angles, rad, or a quaternion w, x, y, z) -> qpos (4,)."""
+  p = np.asarray(posture, dtype=float)
+  if p.shape == (3,):
+    return cardan_to_ball(p)[0]
+  if p.shape == (4,):
+    norm = np.linalg.norm(p)
+    if not np.isfinite(norm) or norm < 1e-9:
+      raise InputError("posture: quaternion must be finite and non-zero")
+    return p / norm
+  raise InputError(f"posture: expected 3 Cardan angles (rad) or a quaternion (w, x, y, z), got shape {p.shape}")
+
+
+# --------------------------------------------------------------------------
+# Loading.
+# --------------------------------------------------------------------------
+
+def default_model_path(scene: bool = False) -> pathlib.Path:
+  """Path of the packaged ``trunk18.xml`` (or of ``scene.xml`` with floor and cameras)."""
+  return mjcf.default_models_dir() / ("scene.xml" if scene else mjcf.MODEL_FILE)
+
+
+def load_spec(path: str | pathlib.Path | None = None, *, scene: bool = False,
+              activation_dynamics: bool = False) -> mujoco.MjSpec:
+  """The model as an editable ``MjSpec``.
+
+  Args:
+    path: an MJCF file; default the packaged model (or scene).
+    scene: load the scene (floor, light, cameras) around the default model.
+    activation_dynamics: replace direct activation by MuJoCo's first-order
+      muscle activation dynamics (10 ms activation, 40 ms deactivation).
+
+  Raises:
+    FileNotFoundError: the model file does not exist (the message names it).
+  """
+  path = pathlib.Path(path) if path else default_model_path(scene)
+  if not path.exists():
+    raise FileNotFoundError(f"model: no such file {path}")
+  spec = mujoco.MjSpec.from_file(str(path))
+  if activation_dynamics:
+    for actuator in spec.actuators:
+      actuator.dyntype = mujoco.mjtDyn.mjDYN_MUSCLE
+      actuator.dynprm[:3] = [*ACTIVATION_TIME_CONSTANTS_S, 0.0]
+  return spec
+
+
+def load_model(path: str | pathlib.Path | None = None, *, scene: bool = False,
+               activation_dynamics: bool = False) -> mujoco.MjModel:
+  """Compile the trunk model (see :func:`load_spec` for the arguments)."""
+  return load_spec(path, scene=scene, activation_dynamics=activation_dynamics).compile()
+
+
+# --------------------------------------------------------------------------
+# Named muscle kinematics.
+# --------------------------------------------------------------------------
+
+class TrunkModel:
+  """The compiled model with named, array-valued muscle queries.
+
+  Arrays over muscles have shape ``(n_muscles,)`` or ``(n_muscles, 3)`` in the
+  order of :attr:`muscle_names` (the order of ``muscles.csv``).
+  """
+
+  def __init__(self, model: mujoco.MjModel | None = None, **load_kwargs):
+    self.model = model if model is not None else load_model(**load_kwargs)
+    self.data = mujoco.MjData(self.model)
+    m = self.model
+    self.muscle_names: tuple[str, ...] = tuple(m.actuator(i).name for i in range(m.nu))
+    self.n_muscles = m.nu
+    self.joint_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "l5s1")
+    self.trunk_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+    if self.joint_id < 0 or self.trunk_id < 0:
+      raise InputError("model: expected a body 'trunk' on a ball joint 'l5s1'")
+    self.tendon_ids = np.array([m.actuator_trnid[i, 0] for i in range(m.nu)])
+    self._moment = np.zeros((m.nu, m.nv))
+
+  # -- constants -----------------------------------------------------------
+  @property
+  def mass_kg(self) -> float:
+    return float(self.model.body_subtreemass[self.trunk_id])
+
+  @property
+  def com_m(self) -> np.ndarray:
+    """COM in the trunk frame (= pelvis frame upright), m, shape (3,)."""
+    return self.model.body_ipos[self.trunk_id].copy()
+
+  @property
+  def inertia_about_joint(self) -> np.ndarray:
+    """Principal inertia about L5/S1 (x, y, z), kg m^2, shape (3,)."""
+    c = self.com_m
+    return self.model.body_inertia[self.trunk_id] + self.mass_kg * (c @ c - c**2)
+
+  @property
+  def fmax_n(self) -> np.ndarray:
+    """Maximal isometric force, N, shape (n_muscles,)."""
+    return self.model.actuator_gainprm[:, 2].copy()
+
+  @property
+  def l0_m(self) -> np.ndarray:
+    """Optimal musculotendon length L0 (upright length), m, shape (n_muscles,)."""
+    lr, rng = self.model.actuator_lengthrange, self.model.actuator_gainprm[:, :2]
+    return (lr[:, 1] - lr[:, 0]) / (rng[:, 1] - rng[:, 0])
+
+  @property
+  def gravity_moment_stiffness(self) -> float:
+    """m g h, N m/rad: the gravitational moment per radian at small flexion."""
+    return self.mass_kg * GRAVITY_M_S2 * float(np.linalg.norm(self.com_m))
+
+  def muscle_index(self, name: str) -> int:
+    """Index of a muscle by name; InputError lists the valid names."""
+    try:
+      return self.muscle_names.index(name)
+    except ValueError:
+      raise InputError(f"muscle: unknown name {name!r}; expected one of {', '.join(self.muscle_names)}") from None
+
+  def by_name(self, values) -> dict[str, np.ndarray]:
+    """A per-muscle array (first axis n_muscles) as a name -> value dict."""
+    values = np.asarray(values)
+    if values.shape[0] != self.n_muscles:
+      raise InputError(f"values: expected first axis of length {self.n_muscles}, got {values.shape}")
+    return dict(zip(self.muscle_names, values))
+
+  # -- state-dependent queries ---------------------------------------------
+  def set_state(self, posture, angular_velocity=None) -> mujoco.MjData:
+    """Set the joint state and run the position and velocity stages.
+
+    Args:
+      posture: 3 Cardan angles (rad) or a quaternion (w, x, y, z).
+      angular_velocity: trunk-frame angular velocity (3,), rad/s.
+    """
+    d = self.data
+    d.qpos[:] = posture_to_qpos(posture)
+    if angular_velocity is None:
+      d.qvel[:] = 0
+    else:
+      w = np.asarray(angular_velocity, dtype=float)
+      if w.shape != (3,) or not np.all(np.isfinite(w)):
+        raise InputError(f"angular_velocity: expected 3 finite values in rad/s, got {w!r}")
+      d.qvel[:] = w
+    mujoco.mj_fwdPosition(self.model, d)
+    mujoco.mj_fwdVelocity(self.model, d)
+    return d
+
+  def _dense_moment(self) -> np.ndarray:
+    d = self.data
+    mujoco.mju_sparse2dense(self._moment, d.actuator_moment, d.moment_rownnz, d.moment_rowadr, d.moment_colind)
+    return self._moment
+
+  def rotation(self) -> np.ndarray:
+    """Trunk orientation of the current state, (3, 3)."""
+    return self.data.xmat[self.trunk_id].reshape(3, 3).copy()
+
+  def lengths(self, posture) -> np.ndarray:
+    """Musculotendon lengths at a posture, m, shape (n_muscles,)."""
+    return self.set_state(posture).actuator_length.copy()
+
+  def velocities(self, posture, angular_velocity) -> np.ndarray:
+    """Musculotendon velocities (positive = lengthening), m/s, shape (n_muscles,)."""
+    return self.set_state(posture, angular_velocity).actuator_velocity.copy()
+
+  def moment_arms(self, posture, frame: str = "pelvis") -> np.ndarray:
+    """Moment arms about L5/S1 per unit tension, m, shape (n_muscles, 3).
+
+    Args:
+      posture: 3 Cardan angles (rad) or a quaternion.
+      frame: ``"pelvis"`` (axes fixed to the pelvis) or ``"trunk"`` (the ball
+        joint's DoF axes, MuJoCo's ``actuator_moment``).
+    """
+    if frame not in ("pelvis", "trunk"):
+      raise InputError(f"frame: expected 'pelvis' or 'trunk', got {frame!r}")
+    self.set_state(posture)
+    arms = -self._dense_moment().copy()
+    return arms @ self.rotation().T if frame == "pelvis" else arms
+
+  def force_gain_bias(self, lengths, velocities) -> tuple[np.ndarray, np.ndarray]:
+    """Hill force ``gain`` and passive ``bias`` at a muscle state, N, each (n_muscles,).
+
+    ``actuator_force = gain * activation + bias``; both are <= 0 (pulling).
+    Computed with MuJoCo's ``mju_muscleGain`` and ``mju_muscleBias``.
+    """
+    m = self.model
+    lengths = np.asarray(lengths, dtype=float)
+    velocities = np.asarray(velocities, dtype=float)
+    if lengths.shape != (self.n_muscles,) or velocities.shape != (self.n_muscles,):
+      raise InputError(f"lengths/velocities: expected shape ({self.n_muscles},), "
+                       f"got {lengths.shape} and {velocities.shape}")
+    gain = np.empty(self.n_muscles)
+    bias = np.empty(self.n_muscles)
+    for i in range(self.n_muscles):
+      lr, acc0 = m.actuator_lengthrange[i], m.actuator_acc0[i]
+      gain[i] = mujoco.mju_muscleGain(lengths[i], velocities[i], lr, acc0, m.actuator_gainprm[i, :9])
+      bias[i] = mujoco.mju_muscleBias(lengths[i], lr, acc0, m.actuator_biasprm[i, :9])
+    return gain, bias
+
+  def max_isometric_moment(self, axis, posture) -> float:
+    """Largest moment about ``axis`` the muscles can produce at rest, N m.
+
+    Every muscle whose moment arm has a positive component along ``axis`` is
+    fully active, the others are off; passive forces of all muscles are
+    included (they act at the posture whatever the command).
+
+    Args:
+      axis: direction (3,) in the pelvis frame, e.g. ``(0, -1, 0)`` for extension.
+      posture: 3 Cardan angles (rad) or a quaternion.
+    """
+    axis = np.asarray(axis, dtype=float)
+    if axis.shape != (3,) or not np.linalg.norm(axis) > 0:
+      raise InputError(f"axis: expected a non-zero 3-vector, got {axis!r}")
+    axis = axis / np.linalg.norm(axis)
+    arm_along = self.moment_arms(posture) @ axis
+    gain, bias = self.force_gain_bias(self.data.actuator_length.copy(), np.zeros(self.n_muscles))
+    activation = (arm_along > 0).astype(float)
+    tension = -(gain * activation + bias)
+    return float(arm_along @ tension)
+
+  def summary(self) -> dict:
+    """The model's parameters and key capacities (what ``mjtrunk model --json`` prints)."""
+    table = {m.name: m for m in mjcf.read_muscle_table()}
+    upright = np.zeros(3)
+    flexed = np.array([np.pi / 3, 0.0, 0.0])
+    arms0, arms60 = self.moment_arms(upright), self.moment_arms(flexed)
+    fmax, l0 = self.fmax_n, self.l0_m
+    muscles = []
+    for i, name in enumerate(self.muscle_names):
+      spec = table.get(name)
+      muscles.append({
+          "name": name, "group": spec.group if spec else None, "side": spec.side if spec else None,
+          "fmax_n": float(fmax[i]), "pcsa_cm2": float(fmax[i] / mjcf.SIGMA_MAX_PA * 1e4),
+          "l0_m": float(l0[i]), "moment_arm_upright_m": arms0[i].tolist(),
+          "moment_arm_flexed60_m": arms60[i].tolist()})
+    return {
+        "mass_kg": self.mass_kg,
+        "com_m": self.com_m.tolist(),
+        "inertia_about_joint_kg_m2": self.inertia_about_joint.tolist(),
+        "muscles": muscles,
+        "max_moment_nm": {
+            "extension_upright": self.max_isometric_moment((0, -1, 0), upright),
+            "flexion_upright": self.max_isometric_moment((0, 1, 0), upright),
+            "extension_flexed60": self.max_isometric_moment((0, -1, 0), flexed),
+            "lateral_bending_upright": self.max_isometric_moment((1, 0, 0), upright),
+            "axial_twist_upright": self.max_isometric_moment((0, 0, 1), upright),
+        },
+    }
