@@ -166,7 +166,7 @@ def scaled(muscles: list[MuscleSpec], body: BodyParameters) -> list[MuscleSpec]:
 
 
 def _fmt(*values: float) -> str:
-  return " ".join(f"{v:.10g}" for v in values)
+  return " ".join(f"{v:.15g}" for v in values)
 
 
 def _upright_length(m: MuscleSpec) -> float:

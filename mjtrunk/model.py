@@ -58,7 +58,10 @@ def _rot_z(a):
 
 
 def _check_angles(angles, field="angles") -> np.ndarray:
-  angles = np.asarray(angles, dtype=float)
+  try:
+    angles = np.asarray(angles, dtype=float)
+  except (TypeError, ValueError):
+    raise InputError(f"{field}: expected 3 Cardan angles in rad, got {angles!r}") from None
   if angles.ndim == 0 or angles.shape[-1] != 3:
     raise InputError(f"{field}: expected 3 Cardan angles (flexion, lateral bending, twist) in rad, "
                      f"got shape {angles.shape}")
@@ -136,7 +139,10 @@ def quat_to_cardan(quat) -> np.ndarray:
 
 def posture_to_qpos(posture) -> np.ndarray:
   """A posture (3 Cardan angles, rad, or a quaternion w, x, y, z) -> qpos (4,)."""
-  p = np.asarray(posture, dtype=float)
+  try:
+    p = np.asarray(posture, dtype=float)
+  except (TypeError, ValueError):
+    raise InputError(f"posture: expected 3 Cardan angles (rad) or a quaternion (w, x, y, z), got {posture!r}") from None
   if p.shape == (3,):
     return cardan_to_ball(p)[0]
   if p.shape == (4,):

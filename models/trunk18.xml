@@ -39,25 +39,25 @@
       <site name="l_lt_origin" pos="-0.055 0.025 -0.04"/>
       <site name="l_ld1_origin" pos="-0.06 0.08 0"/>
       <site name="l_ld2_origin" pos="-0.07 0.03 0"/>
-      <geom name="r_il_wrap" class="wrap" size="0.05494709448 0.02" pos="0 -0.0575 0" zaxis="0 1 0"/>
-      <site name="r_il_side" pos="-0.09494709448 -0.0575 0"/>
-      <geom name="r_lt_wrap" class="wrap" size="0.05060029885 0.02" pos="0 -0.0275 0" zaxis="0 1 0"/>
-      <site name="r_lt_side" pos="-0.09060029885 -0.0275 0"/>
-      <geom name="r_ld1_wrap" class="wrap" size="0.05388039852 0.02" pos="0 -0.12 0" zaxis="0 1 0"/>
-      <site name="r_ld1_side" pos="-0.09388039852 -0.12 0"/>
-      <geom name="r_ld2_wrap" class="wrap" size="0.06286046494 0.02" pos="0 -0.09 0" zaxis="0 1 0"/>
-      <site name="r_ld2_side" pos="-0.1028604649 -0.09 0"/>
-      <geom name="l_il_wrap" class="wrap" size="0.05494709448 0.02" pos="0 0.0575 0" zaxis="0 1 0"/>
-      <site name="l_il_side" pos="-0.09494709448 0.0575 0"/>
-      <geom name="l_lt_wrap" class="wrap" size="0.05060029885 0.02" pos="0 0.0275 0" zaxis="0 1 0"/>
-      <site name="l_lt_side" pos="-0.09060029885 0.0275 0"/>
-      <geom name="l_ld1_wrap" class="wrap" size="0.05388039852 0.02" pos="0 0.12 0" zaxis="0 1 0"/>
-      <site name="l_ld1_side" pos="-0.09388039852 0.12 0"/>
-      <geom name="l_ld2_wrap" class="wrap" size="0.06286046494 0.02" pos="0 0.09 0" zaxis="0 1 0"/>
-      <site name="l_ld2_side" pos="-0.1028604649 0.09 0"/>
+      <geom name="r_il_wrap" class="wrap" size="0.0549470944822229 0.02" pos="0 -0.0575 0" zaxis="0 1 0"/>
+      <site name="r_il_side" pos="-0.0949470944822229 -0.0575 0"/>
+      <geom name="r_lt_wrap" class="wrap" size="0.0506002988519084 0.02" pos="0 -0.0275 0" zaxis="0 1 0"/>
+      <site name="r_lt_side" pos="-0.0906002988519084 -0.0275 0"/>
+      <geom name="r_ld1_wrap" class="wrap" size="0.0538803985242569 0.02" pos="0 -0.12 0" zaxis="0 1 0"/>
+      <site name="r_ld1_side" pos="-0.0938803985242569 -0.12 0"/>
+      <geom name="r_ld2_wrap" class="wrap" size="0.0628604649449664 0.02" pos="0 -0.09 0" zaxis="0 1 0"/>
+      <site name="r_ld2_side" pos="-0.102860464944966 -0.09 0"/>
+      <geom name="l_il_wrap" class="wrap" size="0.0549470944822229 0.02" pos="0 0.0575 0" zaxis="0 1 0"/>
+      <site name="l_il_side" pos="-0.0949470944822229 0.0575 0"/>
+      <geom name="l_lt_wrap" class="wrap" size="0.0506002988519084 0.02" pos="0 0.0275 0" zaxis="0 1 0"/>
+      <site name="l_lt_side" pos="-0.0906002988519084 0.0275 0"/>
+      <geom name="l_ld1_wrap" class="wrap" size="0.0538803985242569 0.02" pos="0 0.12 0" zaxis="0 1 0"/>
+      <site name="l_ld1_side" pos="-0.0938803985242569 0.12 0"/>
+      <geom name="l_ld2_wrap" class="wrap" size="0.0628604649449664 0.02" pos="0 0.09 0" zaxis="0 1 0"/>
+      <site name="l_ld2_side" pos="-0.102860464944966 0.09 0"/>
       <body name="trunk">
         <inertial pos="0 0 0.35" mass="35" diaginertia="2.4885 2.4885 0.35"/>
-        <joint name="l5s1" type="ball" range="0 1.745329252"/>
+        <joint name="l5s1" type="ball" range="0 1.74532925199433"/>
         <geom name="trunk" type="capsule" fromto="0 0 0.06 0 0 0.42" size="0.12" rgba="0.85 0.8 0.7 0.9"/>
         <geom name="head" type="sphere" pos="0 0 0.62" size="0.1" rgba="0.85 0.8 0.7 0.9"/>
         <site name="com" pos="0 0 0.35" size="0.015" rgba="0 0 0 1"/>
@@ -169,41 +169,41 @@
 
   <actuator>
     <!-- r_ra: fmax = 550 kPa x 6 cm^2 = 330 N, L0 = 0.371147 m -->
-    <general name="r_ra" class="muscle" tendon="r_ra" lengthrange="0.2783601534 0.3897042148" gainprm="0.75 1.05 330 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 330 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="r_ra" class="muscle" tendon="r_ra" lengthrange="0.278360153398435 0.389704214757808" gainprm="0.75 1.05 330 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 330 200 0.5 1.6 10 1.3 1.2"/>
     <!-- r_eo1: fmax = 550 kPa x 5 cm^2 = 275 N, L0 = 0.236696 m -->
-    <general name="r_eo1" class="muscle" tendon="r_eo1" lengthrange="0.1775220057 0.2485308079" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="r_eo1" class="muscle" tendon="r_eo1" lengthrange="0.177522005678169 0.248530807949437" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
     <!-- r_eo2: fmax = 550 kPa x 5 cm^2 = 275 N, L0 = 0.146373 m -->
-    <general name="r_eo2" class="muscle" tendon="r_eo2" lengthrange="0.1097796088 0.1536914523" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="r_eo2" class="muscle" tendon="r_eo2" lengthrange="0.109779608762283 0.153691452267197" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
     <!-- r_io1: fmax = 550 kPa x 5 cm^2 = 275 N, L0 = 0.174428 m -->
-    <general name="r_io1" class="muscle" tendon="r_io1" lengthrange="0.1308207266 0.1831490172" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="r_io1" class="muscle" tendon="r_io1" lengthrange="0.130820726568843 0.18314901719638" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
     <!-- r_io2: fmax = 550 kPa x 5 cm^2 = 275 N, L0 = 0.132382 m -->
-    <general name="r_io2" class="muscle" tendon="r_io2" lengthrange="0.09928651721 0.1390011241" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="r_io2" class="muscle" tendon="r_io2" lengthrange="0.099286517211553 0.139001124096174" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
     <!-- r_il: fmax = 550 kPa x 12 cm^2 = 660 N, L0 = 0.260480 m -->
-    <general name="r_il" class="muscle" tendon="r_il" lengthrange="0.1953602442 0.2735043418" gainprm="0.75 1.05 660 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 660 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="r_il" class="muscle" tendon="r_il" lengthrange="0.195360244164467 0.273504341830253" gainprm="0.75 1.05 660 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 660 200 0.5 1.6 10 1.3 1.2"/>
     <!-- r_lt: fmax = 550 kPa x 18 cm^2 = 990 N, L0 = 0.320195 m -->
-    <general name="r_lt" class="muscle" tendon="r_lt" lengthrange="0.2401464397 0.3362050156" gainprm="0.75 1.05 990 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 990 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="r_lt" class="muscle" tendon="r_lt" lengthrange="0.24014643969878 0.336205015578293" gainprm="0.75 1.05 990 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 990 200 0.5 1.6 10 1.3 1.2"/>
     <!-- r_ld1: fmax = 550 kPa x 3 cm^2 = 165 N, L0 = 0.311127 m -->
-    <general name="r_ld1" class="muscle" tendon="r_ld1" lengthrange="0.2333452378 0.3266833329" gainprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="r_ld1" class="muscle" tendon="r_ld1" lengthrange="0.233345237791561 0.326683332908185" gainprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2"/>
     <!-- r_ld2: fmax = 550 kPa x 3 cm^2 = 165 N, L0 = 0.323728 m -->
-    <general name="r_ld2" class="muscle" tendon="r_ld2" lengthrange="0.2427962108 0.3399146952" gainprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="r_ld2" class="muscle" tendon="r_ld2" lengthrange="0.24279621084358 0.339914695181012" gainprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2"/>
     <!-- l_ra: fmax = 550 kPa x 6 cm^2 = 330 N, L0 = 0.371147 m -->
-    <general name="l_ra" class="muscle" tendon="l_ra" lengthrange="0.2783601534 0.3897042148" gainprm="0.75 1.05 330 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 330 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="l_ra" class="muscle" tendon="l_ra" lengthrange="0.278360153398435 0.389704214757808" gainprm="0.75 1.05 330 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 330 200 0.5 1.6 10 1.3 1.2"/>
     <!-- l_eo1: fmax = 550 kPa x 5 cm^2 = 275 N, L0 = 0.236696 m -->
-    <general name="l_eo1" class="muscle" tendon="l_eo1" lengthrange="0.1775220057 0.2485308079" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="l_eo1" class="muscle" tendon="l_eo1" lengthrange="0.177522005678169 0.248530807949437" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
     <!-- l_eo2: fmax = 550 kPa x 5 cm^2 = 275 N, L0 = 0.146373 m -->
-    <general name="l_eo2" class="muscle" tendon="l_eo2" lengthrange="0.1097796088 0.1536914523" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="l_eo2" class="muscle" tendon="l_eo2" lengthrange="0.109779608762283 0.153691452267197" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
     <!-- l_io1: fmax = 550 kPa x 5 cm^2 = 275 N, L0 = 0.174428 m -->
-    <general name="l_io1" class="muscle" tendon="l_io1" lengthrange="0.1308207266 0.1831490172" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="l_io1" class="muscle" tendon="l_io1" lengthrange="0.130820726568843 0.18314901719638" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
     <!-- l_io2: fmax = 550 kPa x 5 cm^2 = 275 N, L0 = 0.132382 m -->
-    <general name="l_io2" class="muscle" tendon="l_io2" lengthrange="0.09928651721 0.1390011241" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="l_io2" class="muscle" tendon="l_io2" lengthrange="0.099286517211553 0.139001124096174" gainprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 275 200 0.5 1.6 10 1.3 1.2"/>
     <!-- l_il: fmax = 550 kPa x 12 cm^2 = 660 N, L0 = 0.260480 m -->
-    <general name="l_il" class="muscle" tendon="l_il" lengthrange="0.1953602442 0.2735043418" gainprm="0.75 1.05 660 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 660 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="l_il" class="muscle" tendon="l_il" lengthrange="0.195360244164467 0.273504341830253" gainprm="0.75 1.05 660 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 660 200 0.5 1.6 10 1.3 1.2"/>
     <!-- l_lt: fmax = 550 kPa x 18 cm^2 = 990 N, L0 = 0.320195 m -->
-    <general name="l_lt" class="muscle" tendon="l_lt" lengthrange="0.2401464397 0.3362050156" gainprm="0.75 1.05 990 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 990 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="l_lt" class="muscle" tendon="l_lt" lengthrange="0.24014643969878 0.336205015578293" gainprm="0.75 1.05 990 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 990 200 0.5 1.6 10 1.3 1.2"/>
     <!-- l_ld1: fmax = 550 kPa x 3 cm^2 = 165 N, L0 = 0.311127 m -->
-    <general name="l_ld1" class="muscle" tendon="l_ld1" lengthrange="0.2333452378 0.3266833329" gainprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="l_ld1" class="muscle" tendon="l_ld1" lengthrange="0.233345237791561 0.326683332908185" gainprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2"/>
     <!-- l_ld2: fmax = 550 kPa x 3 cm^2 = 165 N, L0 = 0.323728 m -->
-    <general name="l_ld2" class="muscle" tendon="l_ld2" lengthrange="0.2427962108 0.3399146952" gainprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2"/>
+    <general name="l_ld2" class="muscle" tendon="l_ld2" lengthrange="0.24279621084358 0.339914695181012" gainprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2" biasprm="0.75 1.05 165 200 0.5 1.6 10 1.3 1.2"/>
   </actuator>
 
   <sensor>

@@ -1,0 +1,5 @@
+import sys
+
+from mjtrunk.cli import main
+
+sys.exit(main())
