@@ -163,7 +163,8 @@ def default_model_path(scene: bool = False) -> pathlib.Path:
 
 
 def load_spec(path: str | pathlib.Path | None = None, *, scene: bool = False,
-              activation_dynamics: bool = False) -> mujoco.MjSpec:
+              activation_dynamics: bool = False, body_mass_kg: float | None = None,
+              hand_load_kg: float = 0.0, hand_load_position_m=None) -> mujoco.MjSpec:
   """The model as an editable ``MjSpec``.
 
   Args:
@@ -171,9 +172,17 @@ def load_spec(path: str | pathlib.Path | None = None, *, scene: bool = False,
     scene: load the scene (floor, light, cameras) around the default model.
     activation_dynamics: replace direct activation by MuJoCo's first-order
       muscle activation dynamics (10 ms activation, 40 ms deactivation).
+    body_mass_kg: scale the trunk to this mass: mass, inertia and PCSA (hence
+      f_max) in proportion, geometry unchanged -- the same rule as
+      :func:`mjtrunk.mjcf.build_xml` applies to the table.
+    hand_load_kg: a mass held in the hands, welded to the trunk as a body
+      ``hand_load`` (so ``mj_inverse``, gravity and the subtree COM include it).
+    hand_load_position_m: its position in the trunk frame, m, shape (3,);
+      default the model's ``hands`` site.
 
   Raises:
     FileNotFoundError: the model file does not exist (the message names it).
+    InputError: a non-positive body mass or a negative load.
   """
   path = pathlib.Path(path) if path else default_model_path(scene)
   if not path.exists():
@@ -183,13 +192,37 @@ def load_spec(path: str | pathlib.Path | None = None, *, scene: bool = False,
     for actuator in spec.actuators:
       actuator.dyntype = mujoco.mjtDyn.mjDYN_MUSCLE
       actuator.dynprm[:3] = [*ACTIVATION_TIME_CONSTANTS_S, 0.0]
+  if body_mass_kg is not None:
+    if not np.isfinite(body_mass_kg) or body_mass_kg <= 0:
+      raise InputError(f"body_mass_kg: expected a positive mass in kg, got {body_mass_kg!r}")
+    trunk = spec.body("trunk")
+    scale = body_mass_kg / trunk.mass
+    trunk.mass = body_mass_kg
+    trunk.inertia = [v * scale for v in trunk.inertia]
+    for actuator in spec.actuators:
+      actuator.gainprm[2] *= scale
+      actuator.biasprm[2] *= scale
+  if hand_load_kg:
+    if not np.isfinite(hand_load_kg) or hand_load_kg < 0:
+      raise InputError(f"hand_load_kg: expected a mass >= 0 in kg, got {hand_load_kg!r}")
+    if hand_load_position_m is None:
+      hand_load_position_m = spec.site("hands").pos
+    pos = np.asarray(hand_load_position_m, dtype=float)
+    if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+      raise InputError(f"hand_load_position_m: expected 3 finite coordinates in m, got {hand_load_position_m!r}")
+    radius = 0.08  # a compact load: solid sphere of 8 cm radius
+    load = spec.body("trunk").add_body(name="hand_load", pos=pos)
+    load.mass = hand_load_kg
+    load.inertia = [0.4 * hand_load_kg * radius**2] * 3
+    load.explicitinertial = True
+    load.add_geom(name="hand_load", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0],
+                  contype=0, conaffinity=0, group=2, rgba=[0.3, 0.3, 0.8, 1])
   return spec
 
 
-def load_model(path: str | pathlib.Path | None = None, *, scene: bool = False,
-               activation_dynamics: bool = False) -> mujoco.MjModel:
-  """Compile the trunk model (see :func:`load_spec` for the arguments)."""
-  return load_spec(path, scene=scene, activation_dynamics=activation_dynamics).compile()
+def load_model(path: str | pathlib.Path | None = None, **kwargs) -> mujoco.MjModel:
+  """Compile the trunk model (see :func:`load_spec` for the keyword arguments)."""
+  return load_spec(path, **kwargs).compile()
 
 
 # --------------------------------------------------------------------------
@@ -221,16 +254,41 @@ class TrunkModel:
   def mass_kg(self) -> float:
     return float(self.model.body_subtreemass[self.trunk_id])
 
+  def _subtree_bodies(self) -> list[int]:
+    m = self.model
+    return [b for b in range(m.nbody) if b == self.trunk_id or self._is_below(b)]
+
+  def _is_below(self, body: int) -> bool:
+    while body > 0:
+      body = self.model.body_parentid[body]
+      if body == self.trunk_id:
+        return True
+    return False
+
   @property
   def com_m(self) -> np.ndarray:
-    """COM in the trunk frame (= pelvis frame upright), m, shape (3,)."""
-    return self.model.body_ipos[self.trunk_id].copy()
+    """COM of the trunk and what it carries, in the trunk frame, m, shape (3,)."""
+    m = self.model
+    data = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, data)  # upright: trunk frame = pelvis frame
+    mujoco.mj_comPos(m, data)
+    return data.subtree_com[self.trunk_id].copy()
 
   @property
   def inertia_about_joint(self) -> np.ndarray:
-    """Principal inertia about L5/S1 (x, y, z), kg m^2, shape (3,)."""
-    c = self.com_m
-    return self.model.body_inertia[self.trunk_id] + self.mass_kg * (c @ c - c**2)
+    """Diagonal inertia about L5/S1 (x, y, z) of the trunk subtree, kg m^2, shape (3,).
+
+    Assumes the bodies' principal axes are aligned with the trunk frame (true
+    for the generated model and the hand load).
+    """
+    m = self.model
+    data = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, data)
+    total = np.zeros(3)
+    for b in self._subtree_bodies():
+      c = data.xipos[b]
+      total += m.body_inertia[b] + m.body_mass[b] * (c @ c - c**2)
+    return total
 
   @property
   def fmax_n(self) -> np.ndarray:

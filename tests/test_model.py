@@ -233,3 +233,24 @@ def test_cli_missing_model_exits_2_without_traceback(tmp_path):
   assert proc.returncode == 2
   assert "Traceback" not in proc.stderr and "no such file" in proc.stderr
   assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_load_time_mass_scaling_equals_generated_table(table):
+  generated = mujoco.MjModel.from_xml_string(mjcf.build_xml(table, mjcf.BodyParameters(mass_kg=52.5)))
+  loaded = load_model(body_mass_kg=52.5)
+  np.testing.assert_allclose(loaded.body_mass, generated.body_mass, rtol=1e-12)
+  np.testing.assert_allclose(loaded.body_inertia, generated.body_inertia, rtol=1e-12)
+  np.testing.assert_allclose(loaded.actuator_gainprm, generated.actuator_gainprm, rtol=1e-12)
+  with pytest.raises(InputError, match="body_mass_kg"):
+    load_model(body_mass_kg=-1.0)
+
+
+def test_hand_load_moves_com_and_adds_gravity_moment():
+  loaded = TrunkModel(load_model(hand_load_kg=10.0, hand_load_position_m=[0.35, 0.0, 0.25]))
+  assert loaded.mass_kg == pytest.approx(45.0)
+  np.testing.assert_allclose(loaded.com_m, (35 * np.array([0, 0, H]) + 10 * np.array([0.35, 0, 0.25])) / 45)
+  # Upright, the load's weight pulls the trunk into flexion: mj_inverse needs an extension torque.
+  d = mujoco.MjData(loaded.model)
+  d.qpos[:] = [1, 0, 0, 0]
+  mujoco.mj_inverse(loaded.model, d)
+  assert d.qfrc_inverse[1] == pytest.approx(-10 * G * 0.35, rel=1e-9)
