@@ -214,6 +214,7 @@ def load_spec(path: str | pathlib.Path | None = None, *, scene: bool = False,
     load = spec.body("trunk").add_body(name="hand_load", pos=pos)
     load.mass = hand_load_kg
     load.inertia = [0.4 * hand_load_kg * radius**2] * 3
+    load.ipos = [0.0, 0.0, 0.0]
     load.explicitinertial = True
     load.add_geom(name="hand_load", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0],
                   contype=0, conaffinity=0, group=2, rgba=[0.3, 0.3, 0.8, 1])
