@@ -1,0 +1,284 @@
+"""Scenario files: one run of mjtrunk described as data (TOML or JSON).
+
+A scenario is data, never code: it is parsed with ``tomllib``/``json`` and
+validated field by field against :data:`SCHEMA`; unknown keys, wrong types and
+out-of-range values raise :class:`~mjtrunk.errors.InputError` naming the key
+path (``reflex.delay_ms``) and what is allowed. Angles are in degrees in
+scenario files (keys end in ``_deg``); everything else is SI, as the key
+suffixes say. Every field is optional; defaults are the paper's task
+(upright to 60 deg flexion in 1 s, minimum jerk) with no perturbation.
+
+Example (``examples/case4_gain150.toml``)::
+
+    name = "case4-gain150"
+    [movement]
+    cost = "min_jerk"
+    target_deg = [60, 0, 0]
+    [reflex]
+    gain = 150
+    delay_ms = 15
+    [[perturbation]]
+    moment_nm = [0, 30, 0]    # +y = flexion, pelvis frame
+    start_s = 0.15
+    duration_s = 0.07
+
+Sections and keys (type, default, allowed range):
+
+=================================  ==========  ================  ==============================
+key                                type        default           allowed
+=================================  ==========  ================  ==============================
+``name``                           string      ``"scenario"``    letters, digits, ``-_.``
+``description``                    string      ``""``
+``seed``                           integer     0                 >= 0
+``movement.start_deg``             3 numbers   [0, 0, 0]         flexion, lateral, twist; deg
+``movement.target_deg``            3 numbers   [60, 0, 0]        inside the joint cone
+``movement.duration_s``            number      1.0               (0, 10]
+``movement.cost``                  string      ``"min_jerk"``    a registered cost
+``movement.n_basis``               integer     7                 [0, 30]
+``movement.dt_s``                  number      0.001             (0, 0.01]
+``activation.stability``           boolean     false
+``activation.q``                   number      4.0               (0, 100]
+``activation.solver``              string      ``"daqp"``        a qpsolvers solver
+``activation.full_hessian``        boolean     false
+``activation.reserve_torques``     boolean     false
+``reflex.enabled``                 boolean     true
+``reflex.gain``                    number      150               [0, 10000]
+``reflex.delay_ms``                number      15                [0, 200]
+``simulation.enabled``             boolean     true
+``simulation.activation_dynamics`` boolean     false
+``perturbation``                   array       []                of tables, below
+``perturbation[i].moment_nm``      3 numbers   (required)        pelvis frame, N m; +y flexion
+``perturbation[i].start_s``        number      (required)        >= 0
+``perturbation[i].duration_s``     number      (required)        > 0
+``load.mass_kg``                   number      0                 [0, 100]
+``load.position_m``                3 numbers   [0.35, 0, 0.25]   trunk frame, within 1 m
+``body.mass_kg``                   number      35                [10, 200]
+=================================  ==========  ================  ==============================
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import pathlib
+import re
+import sys
+from typing import Any, Callable
+
+if sys.version_info >= (3, 11):
+  import tomllib
+else:  # pragma: no cover
+  import tomli as tomllib
+
+from mjtrunk.errors import InputError
+
+
+@dataclasses.dataclass(frozen=True)
+class _Field:
+  kind: str                      # "number", "integer", "boolean", "string", "vector3"
+  default: Any
+  check: Callable[[Any], bool] | None = None
+  allowed: str = ""
+
+
+def _num(default, check=None, allowed=""):
+  return _Field("number", default, check, allowed)
+
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9_.-]{1,80}$")
+
+SCHEMA: dict[str, Any] = {
+    "name": _Field("string", "scenario", lambda v: bool(_NAME_RE.match(v)),
+                   "1-80 letters, digits, '-', '_' or '.'"),
+    "description": _Field("string", ""),
+    "seed": _Field("integer", 0, lambda v: v >= 0, ">= 0"),
+    "movement": {
+        "start_deg": _Field("vector3", [0.0, 0.0, 0.0], lambda v: all(abs(x) <= 180 for x in v),
+                            "3 angles in deg within +-180"),
+        "target_deg": _Field("vector3", [60.0, 0.0, 0.0], lambda v: all(abs(x) <= 180 for x in v),
+                             "3 angles in deg within +-180"),
+        "duration_s": _num(1.0, lambda v: 0 < v <= 10, "a number in (0, 10] s"),
+        "cost": _Field("string", "min_jerk"),
+        "n_basis": _Field("integer", 7, lambda v: 0 <= v <= 30, "an integer in [0, 30]"),
+        "dt_s": _num(0.001, lambda v: 0 < v <= 0.01, "a number in (0, 0.01] s"),
+    },
+    "activation": {
+        "stability": _Field("boolean", False),
+        "q": _num(4.0, lambda v: 0 < v <= 100, "a number in (0, 100]"),
+        "solver": _Field("string", "daqp"),
+        "full_hessian": _Field("boolean", False),
+        "reserve_torques": _Field("boolean", False),
+    },
+    "reflex": {
+        "enabled": _Field("boolean", True),
+        "gain": _num(150.0, lambda v: 0 <= v <= 10000, "a number in [0, 10000]"),
+        "delay_ms": _num(15.0, lambda v: 0 <= v <= 200, "a number in [0, 200] ms"),
+    },
+    "simulation": {
+        "enabled": _Field("boolean", True),
+        "activation_dynamics": _Field("boolean", False),
+    },
+    "perturbation": [{
+        "moment_nm": _Field("vector3", None, lambda v: all(abs(x) <= 2000 for x in v),
+                            "3 moments in N m within +-2000"),
+        "start_s": _num(None, lambda v: 0 <= v <= 100, "a number in [0, 100] s"),
+        "duration_s": _num(None, lambda v: 0 < v <= 100, "a number in (0, 100] s"),
+    }],
+    "load": {
+        "mass_kg": _num(0.0, lambda v: 0 <= v <= 100, "a number in [0, 100] kg"),
+        "position_m": _Field("vector3", [0.35, 0.0, 0.25], lambda v: math.sqrt(sum(x * x for x in v)) <= 1.0,
+                             "3 coordinates in m within 1 m of L5/S1"),
+    },
+    "body": {
+        "mass_kg": _num(35.0, lambda v: 10 <= v <= 200, "a number in [10, 200] kg"),
+    },
+}
+
+
+def _type_name(value) -> str:
+  return type(value).__name__
+
+
+def _coerce(path: str, spec: _Field, value):
+  kind = spec.kind
+  if kind == "boolean":
+    if not isinstance(value, bool):
+      raise InputError(f"{path}: expected true or false, got {value!r}")
+  elif kind == "integer":
+    if isinstance(value, bool) or not isinstance(value, int):
+      raise InputError(f"{path}: expected an integer, got {_type_name(value)} {value!r}")
+  elif kind == "number":
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+      raise InputError(f"{path}: expected a finite number, got {_type_name(value)} {value!r}")
+    value = float(value)
+  elif kind == "string":
+    if not isinstance(value, str):
+      raise InputError(f"{path}: expected a string, got {_type_name(value)} {value!r}")
+  elif kind == "vector3":
+    if (not isinstance(value, list) or len(value) != 3
+        or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in value)):
+      raise InputError(f"{path}: expected a list of 3 finite numbers, got {value!r}")
+    value = [float(x) for x in value]
+  if spec.check is not None and not spec.check(value):
+    raise InputError(f"{path}: expected {spec.allowed}, got {value!r}")
+  return value
+
+
+def _validate_table(path: str, schema: dict, table) -> dict:
+  if not isinstance(table, dict):
+    raise InputError(f"{path or 'scenario'}: expected a table, got {_type_name(table)}")
+  for key in table:
+    if key not in schema:
+      where = f"{path}.{key}" if path else key
+      raise InputError(f"{where}: unknown key; expected one of {', '.join(schema)}")
+  out = {}
+  for key, spec in schema.items():
+    where = f"{path}.{key}" if path else key
+    if isinstance(spec, dict):
+      out[key] = _validate_table(where, spec, table.get(key, {}))
+    elif isinstance(spec, list):
+      items = table.get(key, [])
+      if not isinstance(items, list):
+        raise InputError(f"{where}: expected an array of tables, got {_type_name(items)}")
+      out[key] = []
+      for i, item in enumerate(items):
+        entry = _validate_table(f"{where}[{i}]", spec[0], item)
+        for k, v in entry.items():
+          if v is None:
+            raise InputError(f"{where}[{i}].{k}: required; expected {spec[0][k].allowed}")
+        out[key].append(entry)
+    elif key in table:
+      out[key] = _coerce(where, spec, table[key])
+    else:
+      out[key] = copy.deepcopy(spec.default)
+  return out
+
+
+def _check_cross_fields(data: dict) -> None:
+  from mjtrunk import trajectory  # the cost registry lives with the planner
+  costs = getattr(trajectory, "COSTS", None)
+  if costs is not None and data["movement"]["cost"] not in costs:
+    raise InputError(f"movement.cost: unknown cost {data['movement']['cost']!r}; "
+                     f"expected one of {', '.join(sorted(costs))}")
+  for i, p in enumerate(data["perturbation"]):
+    if p["start_s"] >= data["movement"]["duration_s"]:
+      raise InputError(f"perturbation[{i}].start_s: expected a time before the end of the movement "
+                       f"({data['movement']['duration_s']} s), got {p['start_s']}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+  """A validated scenario; ``data`` is the full table with defaults filled in."""
+
+  data: dict
+
+  def __getitem__(self, path: str):
+    """Value at a dotted key path, e.g. ``scenario["reflex.gain"]``."""
+    node: Any = self.data
+    for part in path.split("."):
+      if not isinstance(node, dict) or part not in node:
+        raise InputError(f"{path}: unknown key path")
+      node = node[part]
+    return copy.deepcopy(node)
+
+  @property
+  def name(self) -> str:
+    return self.data["name"]
+
+  def replace(self, overrides: dict[str, Any]) -> "Scenario":
+    """A new scenario with dotted-path overrides applied and revalidated."""
+    data = copy.deepcopy(self.data)
+    for path, value in overrides.items():
+      parts = path.split(".")
+      node = data
+      for part in parts[:-1]:
+        if not isinstance(node, dict) or part not in node:
+          raise InputError(f"{path}: unknown key path")
+        node = node[part]
+      if not isinstance(node, dict) or parts[-1] not in node:
+        raise InputError(f"{path}: unknown key path")
+      node[parts[-1]] = value
+    return from_dict(data)
+
+  def to_dict(self) -> dict:
+    return copy.deepcopy(self.data)
+
+
+def from_dict(table: dict) -> Scenario:
+  """Validate a parsed scenario table (see the module docstring)."""
+  data = _validate_table("", SCHEMA, table)
+  _check_cross_fields(data)
+  return Scenario(data)
+
+
+def default() -> Scenario:
+  """The paper's task with the defaults of every section."""
+  return from_dict({})
+
+
+def load(path: str | pathlib.Path) -> Scenario:
+  """Read and validate a ``.toml`` or ``.json`` scenario file.
+
+  Raises:
+    FileNotFoundError: no such file.
+    InputError: unreadable syntax, unknown keys, wrong types or ranges.
+  """
+  path = pathlib.Path(path)
+  if not path.is_file():
+    raise FileNotFoundError(f"scenario: no such file {path}")
+  text = path.read_text(encoding="utf-8", errors="replace")
+  if path.suffix.lower() == ".json":
+    try:
+      table = json.loads(text)
+    except json.JSONDecodeError as e:
+      raise InputError(f"scenario {path.name}: invalid JSON at line {e.lineno}: {e.msg}") from None
+  elif path.suffix.lower() == ".toml":
+    try:
+      table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+      raise InputError(f"scenario {path.name}: invalid TOML: {str(e).splitlines()[0]}") from None
+  else:
+    raise InputError(f"scenario: expected a .toml or .json file, got {path.name!r}")
+  return from_dict(table)
