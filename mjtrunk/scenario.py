@@ -53,7 +53,15 @@ key                                type        default           allowed
 ``load.mass_kg``                   number      0                 [0, 100]
 ``load.position_m``                3 numbers   [0.35, 0, 0.25]   trunk frame, within 1 m
 ``body.mass_kg``                   number      35                [10, 200]
+``vary``                           table       {}                key path -> list of values
 =================================  ==========  ================  ==============================
+
+``vary`` turns one scenario into a small grid of runs (the paper's cases vary
+the cost, the reflex gain or delay, q and the stability constraint): each key
+is a dotted path of a field above and each value a non-empty list of values
+valid for that field; the runs are the Cartesian product, in the order
+written. Larger designs (ranges, Latin hypercubes, thousands of runs) belong
+to ``mjtrunk sweep``.
 """
 
 from __future__ import annotations
@@ -196,6 +204,29 @@ def _validate_table(path: str, schema: dict, table) -> dict:
   return out
 
 
+def _field_at(path: str):
+  node: Any = SCHEMA
+  for part in path.split("."):
+    if not isinstance(node, dict) or part not in node:
+      return None
+    node = node[part]
+  return node if isinstance(node, _Field) else None
+
+
+def _validate_vary(table) -> dict:
+  if not isinstance(table, dict):
+    raise InputError(f"vary: expected a table of key path -> list of values, got {_type_name(table)}")
+  out = {}
+  for path, values in table.items():
+    spec = _field_at(path)
+    if spec is None or path in ("name", "description", "seed"):
+      raise InputError(f"vary.{path}: not a scenario field; expected a key path such as reflex.gain")
+    if not isinstance(values, list) or not values:
+      raise InputError(f"vary.{path}: expected a non-empty list of values")
+    out[path] = [_coerce(f"vary.{path}[{i}]", spec, v) for i, v in enumerate(values)]
+  return out
+
+
 def _check_cross_fields(data: dict) -> None:
   from mjtrunk import trajectory  # the cost registry lives with the planner
   costs = getattr(trajectory, "COSTS", None)
@@ -245,11 +276,35 @@ class Scenario:
   def to_dict(self) -> dict:
     return copy.deepcopy(self.data)
 
+  def variants(self) -> list[tuple[dict[str, Any], "Scenario"]]:
+    """The runs of the ``vary`` grid: ``[(overrides, scenario), ...]``.
+
+    Without ``vary`` this is the scenario itself with no overrides.
+    """
+    import itertools
+    vary = self.data.get("vary", {})
+    base = {k: v for k, v in self.data.items() if k != "vary"}
+    runs = []
+    for combo in itertools.product(*vary.values()):
+      overrides = dict(zip(vary, combo))
+      runs.append((overrides, Scenario(base).replace(overrides)))
+    return runs
+
 
 def from_dict(table: dict) -> Scenario:
   """Validate a parsed scenario table (see the module docstring)."""
+  if isinstance(table, dict) and "vary" in table:
+    table = dict(table)
+    vary = _validate_vary(table.pop("vary"))
+  else:
+    vary = {}
   data = _validate_table("", SCHEMA, table)
   _check_cross_fields(data)
+  for path, values in vary.items():
+    if path == "movement.cost":
+      for v in values:
+        _check_cross_fields({**data, "movement": {**data["movement"], "cost": v}})
+  data["vary"] = vary
   return Scenario(data)
 
 

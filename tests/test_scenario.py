@@ -151,3 +151,27 @@ def test_injury_assessment_below_limits_reports_none():
   a = injury.assess(t, np.full(5, 800.0), np.full(5, 100.0))
   assert not any(v["exceeded"] for v in a["limits"].values()) and a["exceedances"] == []
   assert "No limit was exceeded" in injury.markdown(a)
+
+
+def test_vary_expands_to_a_grid_in_written_order(tmp_path):
+  s = scenario.load(_write(tmp_path, """
+[vary]
+"reflex.gain" = [0, 150]
+"reflex.delay_ms" = [0, 15, 30]
+"""))
+  runs = s.variants()
+  assert [o for o, _ in runs][:3] == [{"reflex.gain": 0.0, "reflex.delay_ms": 0.0},
+                                      {"reflex.gain": 0.0, "reflex.delay_ms": 15.0},
+                                      {"reflex.gain": 0.0, "reflex.delay_ms": 30.0}]
+  assert len(runs) == 6 and runs[-1][1]["reflex.delay_ms"] == 30.0 and runs[-1][1]["vary"] == {}
+  assert scenario.default().variants()[0][0] == {}
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[vary]\n"reflex.gian" = [1]\n', r"^vary\.reflex\.gian: not a scenario field"),
+    ('[vary]\n"reflex.gain" = []\n', r"^vary\.reflex\.gain: expected a non-empty list"),
+    ('[vary]\n"reflex.gain" = [1, -2]\n', r"^vary\.reflex\.gain\[1\]: expected a number in \[0, 10000\]"),
+])
+def test_bad_vary_is_a_clean_error(tmp_path, text, message):
+  with pytest.raises(InputError, match=message):
+    scenario.load(_write(tmp_path, text))
