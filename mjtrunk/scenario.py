@@ -204,12 +204,30 @@ def _validate_table(path: str, schema: dict, table) -> dict:
   return out
 
 
-def _field_at(path: str):
+def field_at(path: str) -> _Field | None:
+  """The schema entry of a key path (list indices allowed), or None.
+
+  An index into a vector field (``movement.target_deg[0]``) is a number field
+  with the vector's allowed range checked on the whole vector after the
+  override.
+  """
   node: Any = SCHEMA
-  for part in path.split("."):
-    if not isinstance(node, dict) or part not in node:
+  try:
+    parts = _split_path(path)
+  except InputError:
+    return None
+  for i, part in enumerate(parts):
+    if isinstance(part, int):
+      if isinstance(node, list):
+        node = node[0]
+      elif isinstance(node, _Field) and node.kind == "vector3" and part < 3 and i == len(parts) - 1:
+        return _Field("number", None)
+      else:
+        return None
+    elif isinstance(node, dict) and part in node:
+      node = node[part]
+    else:
       return None
-    node = node[part]
   return node if isinstance(node, _Field) else None
 
 
@@ -218,7 +236,7 @@ def _validate_vary(table) -> dict:
     raise InputError(f"vary: expected a table of key path -> list of values, got {_type_name(table)}")
   out = {}
   for path, values in table.items():
-    spec = _field_at(path)
+    spec = field_at(path)
     if spec is None or path in ("name", "description", "seed"):
       raise InputError(f"vary.{path}: not a scenario field; expected a key path such as reflex.gain")
     if not isinstance(values, list) or not values:
@@ -239,6 +257,41 @@ def _check_cross_fields(data: dict) -> None:
                        f"({data['movement']['duration_s']} s), got {p['start_s']}")
 
 
+_PATH_TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]|(\.)")
+
+
+def _split_path(path: str) -> list:
+  """``"perturbation[0].moment_nm[1]"`` -> ``["perturbation", 0, "moment_nm", 1]``."""
+  parts, pos, expect_key = [], 0, True
+  while pos < len(path):
+    m = _PATH_TOKEN.match(path, pos)
+    if not m or (m.group(1) and not expect_key) or (m.group(3) and expect_key):
+      raise InputError(f"{path}: malformed key path; expected e.g. reflex.gain or perturbation[0].start_s")
+    if m.group(1):
+      parts.append(m.group(1))
+      expect_key = False
+    elif m.group(2):
+      if not parts:
+        raise InputError(f"{path}: malformed key path")
+      parts.append(int(m.group(2)))
+    else:
+      expect_key = True
+    pos = m.end()
+  if not parts or expect_key:
+    raise InputError(f"{path}: malformed key path; expected e.g. reflex.gain")
+  return parts
+
+
+def _child(node, part, path):
+  if isinstance(part, int):
+    if not isinstance(node, list) or part >= len(node):
+      raise InputError(f"{path}: unknown key path (index {part} out of range)")
+    return node[part]
+  if not isinstance(node, dict) or part not in node:
+    raise InputError(f"{path}: unknown key path")
+  return node[part]
+
+
 @dataclasses.dataclass(frozen=True)
 class Scenario:
   """A validated scenario; ``data`` is the full table with defaults filled in."""
@@ -246,12 +299,10 @@ class Scenario:
   data: dict
 
   def __getitem__(self, path: str):
-    """Value at a dotted key path, e.g. ``scenario["reflex.gain"]``."""
+    """Value at a key path, e.g. ``scenario["reflex.gain"]`` or ``"perturbation[0].moment_nm[1]"``."""
     node: Any = self.data
-    for part in path.split("."):
-      if not isinstance(node, dict) or part not in node:
-        raise InputError(f"{path}: unknown key path")
-      node = node[part]
+    for part in _split_path(path):
+      node = _child(node, part, path)
     return copy.deepcopy(node)
 
   @property
@@ -259,17 +310,18 @@ class Scenario:
     return self.data["name"]
 
   def replace(self, overrides: dict[str, Any]) -> "Scenario":
-    """A new scenario with dotted-path overrides applied and revalidated."""
+    """A new scenario with key-path overrides applied and revalidated.
+
+    Paths are dotted keys with optional list indices:
+    ``"reflex.gain"``, ``"movement.target_deg[0]"``, ``"perturbation[0].moment_nm[1]"``.
+    """
     data = copy.deepcopy(self.data)
     for path, value in overrides.items():
-      parts = path.split(".")
+      parts = _split_path(path)
       node = data
       for part in parts[:-1]:
-        if not isinstance(node, dict) or part not in node:
-          raise InputError(f"{path}: unknown key path")
-        node = node[part]
-      if not isinstance(node, dict) or parts[-1] not in node:
-        raise InputError(f"{path}: unknown key path")
+        node = _child(node, part, path)
+      _child(node, parts[-1], path)  # must exist
       node[parts[-1]] = value
     return from_dict(data)
 

@@ -175,3 +175,18 @@ def test_vary_expands_to_a_grid_in_written_order(tmp_path):
 def test_bad_vary_is_a_clean_error(tmp_path, text, message):
   with pytest.raises(InputError, match=message):
     scenario.load(_write(tmp_path, text))
+
+
+def test_indexed_key_paths():
+  s = scenario.load(EXAMPLES / "case4_gain.toml")
+  assert s["perturbation[0].moment_nm[1]"] == 30.0
+  t = s.replace({"perturbation[0].moment_nm[1]": 45.0, "movement.target_deg[0]": 40.0})
+  assert t["perturbation"][0]["moment_nm"] == [0.0, 45.0, 0.0] and t["movement.target_deg"] == [40.0, 0.0, 0.0]
+  with pytest.raises(InputError, match=r"perturbation\[3\]\.start_s: unknown key path"):
+    s.replace({"perturbation[3].start_s": 0.1})
+  with pytest.raises(InputError, match="malformed key path"):
+    s.replace({"reflex..gain": 1})
+  with pytest.raises(InputError, match=r"movement\.target_deg: expected 3 angles in deg within \+-180"):
+    s.replace({"movement.target_deg[0]": 400.0})
+  assert scenario.field_at("perturbation[0].start_s").kind == "number"
+  assert scenario.field_at("reflex.gainz") is None
