@@ -1,0 +1,713 @@
+"""Trunk domain: the 18-muscle L5/S1 inverted pendulum as dm_control tasks.
+
+Written the way ``dm_control.suite`` domains are written: a ``Physics``
+subclass with named accessors, ``base.Task`` subclasses, and one factory
+function per task registered in :data:`SUITE`.
+
+Physics step 1 ms (the model's ``timestep``), control step 10 ms by default
+(``n_sub_steps = 10``; override with ``environment_kwargs={"n_sub_steps": k}``
+or ``{"control_timestep": s}``).
+
+Action (all tasks)
+------------------
+``(18,)`` float, each in [0, 1]: the muscle command of the actuators in model
+order. Without activation dynamics (default) it *is* the activation; with
+``activation_dynamics=True`` it is the neural excitation, filtered by
+MuJoCo's first-order muscle dynamics (10 ms activation, 40 ms deactivation).
+
+=====  =======  =====  ======  =====  =====  ======  ======  ======
+index  0        1      2       3      4      5       6       7
+=====  =======  =====  ======  =====  =====  ======  ======  ======
+name   r_ra     r_eo1  r_eo2   r_io1  r_io2  r_il    r_lt    r_ld1
+=====  =======  =====  ======  =====  =====  ======  ======  ======
+
+index 8 ``r_ld2``; indices 9..17 are the left-side muscles in the same order
+(``l_ra`` ... ``l_ld2``). Unit: dimensionless (fraction of maximal
+activation). Out-of-range values are clamped by MuJoCo (``ctrlrange``).
+
+Observations
+------------
+All observations are ``float64`` arrays. Proprioceptive entries (marked P)
+come from MuJoCo sensors and carry the task's ``proprioceptive_delay_s``
+(native sensor delays: ``mjData.history``); the others are current.
+
+=================  =====  ======================================================  =======
+key                shape  meaning                                                 unit
+=================  =====  ======================================================  =======
+angles (P)         (3,)   Cardan angles: flexion, lateral bending, axial twist    rad
+angular_velocity   (3,)   trunk angular velocity in trunk axes (P)                rad/s
+muscle_lengths     (18,)  musculotendon lengths, action order (P)                 m
+muscle_velocities  (18,)  musculotendon velocities, + = lengthening (P)           m/s
+activations        (18,)  current activations (= last command without dynamics)   1
+plan_angles        (3,)   ``track`` only: planned Cardan angles now               rad
+plan_rates         (3,)   ``track`` only: planned Cardan angle rates now          rad/s
+target_error       (3,)   ``flex`` only: target minus (sensed) angles             rad
+=================  =====  ======================================================  =======
+
+With ``flat_observation=True`` (an ``environment_kwargs`` entry) the keys are
+concatenated in the order listed (``track``: 3+3+18+18+18+3+3 = 66 values;
+``flex``: 63; ``stabilize``: 60).
+
+Tasks
+-----
+* ``track`` -- follow a planned flexion movement (default: upright to 60 deg
+  in 1 s, then hold for 0.5 s). The plan is the optimal trajectory of the
+  ``cost`` option; the planned state is in the observation.
+* ``flex`` -- reach and hold 60 deg flexion from upright (2 s episodes).
+* ``stabilize`` -- stay upright while a perturbation moment pulse (default
+  10..30 N m for 70 ms, flexion or extension, onset 0.3..1.0 s) hits the
+  trunk (2 s episodes). Magnitude, sign and onset are drawn from the task's
+  seeded ``random`` state at every episode and are not observed.
+
+Rewards are in [0, 1], built with ``dm_control.utils.rewards.tolerance``:
+``reward = accuracy * (4 + effort) / 5`` with ``effort = mean(1 - a_i^2)``
+over the 18 commands (as dm_control's ``small_control`` terms); ``flex``
+additionally multiplies ``(1 + still) / 2`` with ``still`` a tolerance on the
+angular speed. Rewards use the true (undelayed) state.
+
+Task options (keyword arguments of the task functions, i.e. ``task_kwargs``):
+``random`` (seed or ``RandomState``), ``time_limit`` (s),
+``proprioceptive_delay_s`` (default 0: no delay; the paper's reflex delay is
+0.015), ``activation_dynamics`` (default False), ``initial_noise_rad``
+(half-width of the uniform initial posture noise per angle), and per task:
+``track``: ``cost`` (``"min_jerk"`` default), ``target_rad``, ``duration_s``,
+``hold_s``; ``flex``: ``target_rad``; ``stabilize``:
+``perturbation_range_nm`` (magnitude range, N m), ``perturbation_duration_s``,
+``perturbation_onset_s`` (onset window, s), ``perturbation_direction``
+(``"sagittal"``: about the pelvis y axis, random sign; ``"horizontal"``:
+about a random horizontal axis).
+
+Decisions (where the issue is silent):
+
+* Initial states are randomised in every task: each Cardan angle of the
+  start posture gets uniform noise of +-``initial_noise_rad`` (default 1 deg
+  for ``track`` and ``stabilize``, 2 deg for ``flex``); velocities start at 0.
+* Delayed sensors start an episode with a history filled with the initial
+  state's readings (as if the trunk had rested there): MuJoCo's reset would
+  otherwise fill it with zeros (length 0 m, a zero quaternion).
+* The perturbation is applied as a world-frame pure moment on the trunk
+  (``xfrc_applied``) and switches on and off at control-step boundaries (the
+  task acts between control steps): onset and duration are rounded to the
+  control step.
+* ``muscle_forces`` and the L5/S1 reaction read MuJoCo's last computed
+  acceleration stage (``actuator_force``, ``qacc``); after ``physics.step``
+  with dm_control's default (legacy) stepping these lag the positions by one
+  physics step (1 ms). Call ``physics.forward()`` first for exact values.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+
+import mujoco
+import numpy as np
+from dm_control import mujoco as dm_mujoco
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_control.utils import containers
+from dm_control.utils import rewards
+
+from mjtrunk import inverse
+from mjtrunk import model as trunk_model
+from mjtrunk import trajectory
+from mjtrunk.errors import InputError
+
+SUITE = containers.TaggedTasks()
+
+DOMAIN_NAME = "trunk"
+CONTROL_TIMESTEP_S = 0.01
+"""Default control step, s (10 physics steps of 1 ms)."""
+
+_FLEX_TARGET_RAD = (np.pi / 3, 0.0, 0.0)
+_PROPRIOCEPTIVE_SENSORS = ("l5s1_quat", "l5s1_angvel")  # plus <muscle>_length / <muscle>_velocity
+_COSTS_WITHOUT_OPTIMIZER = ("min_jerk",)
+
+
+# --------------------------------------------------------------------------
+# Model.
+# --------------------------------------------------------------------------
+
+def _check_delay(delay_s) -> float:
+  try:
+    delay_s = float(delay_s)
+  except (TypeError, ValueError):
+    raise InputError(f"proprioceptive_delay_s: expected a number of seconds >= 0, got {delay_s!r}") from None
+  if not np.isfinite(delay_s) or delay_s < 0:
+    raise InputError(f"proprioceptive_delay_s: expected a number of seconds >= 0, got {delay_s!r}")
+  return delay_s
+
+
+def make_spec(proprioceptive_delay_s: float = 0.0, activation_dynamics: bool = False) -> mujoco.MjSpec:
+  """The scene (trunk, floor, light, cameras) with the task's sensor delays.
+
+  Args:
+    proprioceptive_delay_s: delay of every proprioceptive sensor (trunk
+      orientation and angular velocity, muscle lengths and velocities), s.
+    activation_dynamics: first-order muscle activation dynamics.
+
+  Returns:
+    An editable ``MjSpec``; every proprioceptive sensor has ``delay`` set and
+    ``nsample`` large enough to hold it (``ceil(delay / timestep) + 2``).
+  """
+  delay_s = _check_delay(proprioceptive_delay_s)
+  spec = trunk_model.load_spec(scene=True, activation_dynamics=bool(activation_dynamics))
+  if delay_s > 0:
+    nsample = int(np.ceil(delay_s / spec.option.timestep - 1e-9)) + 2
+    for sensor in spec.sensors:
+      if sensor.name in _PROPRIOCEPTIVE_SENSORS or sensor.name.endswith(("_length", "_velocity")):
+        sensor.delay = delay_s
+        sensor.nsample = nsample
+  return spec
+
+
+def get_model_and_assets(proprioceptive_delay_s: float = 0.0, activation_dynamics: bool = False):
+  """The scene XML (self-contained) and an empty asset dict, as suite domains return."""
+  return make_spec(proprioceptive_delay_s, activation_dynamics).to_xml(), {}
+
+
+# --------------------------------------------------------------------------
+# Physics.
+# --------------------------------------------------------------------------
+
+class _Index:
+  """Ids and sensordata slices of the named model elements (built once per model)."""
+
+  def __init__(self, model: mujoco.MjModel):
+    self.trunk = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+    self.joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "l5s1")
+    self.muscles = tuple(model.actuator(i).name for i in range(model.nu))
+    self.tendons = np.array([model.actuator_trnid[i, 0] for i in range(model.nu)])
+
+    def adr(name):
+      sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+      if sid < 0:
+        raise InputError(f"model: missing sensor {name!r}")
+      return int(sid), int(model.sensor_adr[sid])
+
+    self.quat_sensor, q = adr("l5s1_quat")
+    self.angvel_sensor, w = adr("l5s1_angvel")
+    self.quat = slice(q, q + 4)
+    self.angvel = slice(w, w + 3)
+    length = [adr(f"{m}_length") for m in self.muscles]
+    velocity = [adr(f"{m}_velocity") for m in self.muscles]
+    self.length_sensors = [s for s, _ in length]
+    self.velocity_sensors = [s for s, _ in velocity]
+    self.lengths = np.array([a for _, a in length])
+    self.velocities = np.array([a for _, a in velocity])
+    # Contiguous blocks let observations use a slice instead of fancy indexing.
+    if np.array_equal(self.lengths, self.lengths[0] + np.arange(model.nu)):
+      self.lengths = slice(int(self.lengths[0]), int(self.lengths[0]) + model.nu)
+    if np.array_equal(self.velocities, self.velocities[0] + np.arange(model.nu)):
+      self.velocities = slice(int(self.velocities[0]), int(self.velocities[0]) + model.nu)
+    self.delayed = np.flatnonzero(model.sensor_delay > 0)
+    # Trunk-body sites of every tendon path (the attachments whose pull acts on the trunk).
+    self.trunk_sites = []
+    for t in self.tendons:
+      adr0, num = model.tendon_adr[t], model.tendon_num[t]
+      sites = [int(model.wrap_objid[k]) for k in range(adr0, adr0 + num)
+               if model.wrap_type[k] == mujoco.mjtWrap.mjWRAP_SITE
+               and model.site_bodyid[model.wrap_objid[k]] == self.trunk]
+      self.trunk_sites.append(sites)
+
+
+def _quat_to_cardan(q) -> np.ndarray:
+  """Cardan angles (3,) of one quaternion (4,): scalar version of ``model.quat_to_cardan``.
+
+  (Scalar ``math`` is several times faster than NumPy on one quaternion; the
+  observation is computed every control step.)
+  """
+  w, x, y, z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+  n = w * w + x * x + y * y + z * z
+  if n <= 0:
+    return np.zeros(3)
+  s = 2.0 / n
+  r02 = s * (x * z + w * y)
+  r22 = 1.0 - s * (x * x + y * y)
+  r12 = s * (y * z - w * x)
+  r10 = s * (x * y + w * z)
+  r11 = 1.0 - s * (x * x + z * z)
+  return np.array([math.atan2(r02, r22), math.asin(min(1.0, max(-1.0, -r12))), math.atan2(r10, r11)])
+
+
+class Physics(dm_mujoco.Physics):
+  """Trunk physics with named, read-only accessors.
+
+  Every accessor returns a new array (a copy), so changing it never changes
+  the simulation and consecutive readings never share memory. "True"
+  accessors read the current state; ``sensed_*`` accessors read the
+  (possibly delayed) proprioceptive sensors.
+  """
+
+  _mjtrunk_index: _Index | None = None
+
+  def _reload_from_data(self, data):
+    super()._reload_from_data(data)
+    self._mjtrunk_index = None
+
+  @property
+  def index(self) -> _Index:
+    if self._mjtrunk_index is None:
+      self._mjtrunk_index = _Index(self.model.ptr)
+    return self._mjtrunk_index
+
+  # -- true state ----------------------------------------------------------
+  def trunk_quaternion(self) -> np.ndarray:
+    """Ball-joint quaternion (w, x, y, z), shape (4,)."""
+    return self.data.qpos[0:4].copy()
+
+  def trunk_angles(self) -> np.ndarray:
+    """Cardan angles (flexion, lateral bending, twist), rad, shape (3,)."""
+    return _quat_to_cardan(self.data.qpos[0:4])
+
+  def flexion(self) -> float:
+    """Trunk flexion angle, rad (positive forward)."""
+    return float(self.trunk_angles()[0])
+
+  def angular_velocity(self) -> np.ndarray:
+    """Trunk angular velocity in trunk axes, rad/s, shape (3,)."""
+    return self.data.qvel[0:3].copy()
+
+  def muscle_names(self) -> tuple[str, ...]:
+    """Muscle (actuator) names in action order, length 18."""
+    return self.index.muscles
+
+  def muscle_lengths(self) -> np.ndarray:
+    """Musculotendon lengths, m, shape (18,)."""
+    return self.data.actuator_length.copy()
+
+  def muscle_velocities(self) -> np.ndarray:
+    """Musculotendon velocities (positive = lengthening), m/s, shape (18,)."""
+    return self.data.actuator_velocity.copy()
+
+  def activations(self) -> np.ndarray:
+    """Muscle activations in [0, 1], shape (18,).
+
+    ``act`` with activation dynamics, else the command clamped to its range
+    (the command is the activation).
+    """
+    if self.model.na:
+      return self.data.act.copy()
+    return np.minimum(np.maximum(self.data.ctrl, 0.0), 1.0)
+
+  def muscle_forces(self) -> np.ndarray:
+    """Muscle tensions (active + passive), N, >= 0, shape (18,): ``-actuator_force``."""
+    return -self.data.actuator_force.copy()
+
+  def muscle_force_vectors(self) -> np.ndarray:
+    """Force each muscle exerts on the trunk, world frame, N, shape (18, 3).
+
+    Tension times the unit vectors from each trunk attachment site along the
+    tendon path (``wrap_xpos``) towards its neighbouring path points.
+    """
+    d, idx = self.data.ptr, self.index
+    tension = -d.actuator_force
+    out = np.zeros((len(idx.tendons), 3))
+    # mjData stores the path points flat (3 numbers and 1 object id each); the
+    # bindings shape them (nwrap, 6) and (nwrap, 2).
+    all_points = d.wrap_xpos.reshape(-1, 3)
+    all_objects = d.wrap_obj.reshape(-1)
+    for i, t in enumerate(idx.tendons):
+      adr, num = d.ten_wrapadr[t], d.ten_wrapnum[t]
+      points = all_points[adr:adr + num]
+      for site in idx.trunk_sites[i]:
+        hits = np.flatnonzero((all_objects[adr:adr + num] == -1)
+                              & (np.abs(points - d.site_xpos[site]).max(axis=1) < 1e-12))
+        for j in hits:
+          for k in (j - 1, j + 1):
+            if 0 <= k < num:
+              seg = points[k] - points[j]
+              length = np.linalg.norm(seg)
+              if length > 0:
+                out[i] += tension[i] * seg / length
+    return out
+
+  def l5s1_reaction(self) -> np.ndarray:
+    """L5/S1 reaction (compression, anterior shear, lateral shear), N, shape (3,).
+
+    ``R = m (a_com - g) - sum F_muscle - F_external`` is the force the pelvis
+    exerts on the trunk (methods section 9), expressed in trunk axes:
+    compression = R . e_z (positive into the joint), anterior shear = R . e_x,
+    lateral shear = R . e_y. ``m`` and the COM are the trunk's subtree (a hand
+    load included); external forces are ``xfrc_applied`` on the trunk.
+    """
+    m, d, idx = self.model.ptr, self.data.ptr, self.index
+    rot = d.xmat[idx.trunk].reshape(3, 3)
+    mass = m.body_subtreemass[idx.trunk]
+    c = d.subtree_com[idx.trunk] - d.xanchor[idx.joint]
+    omega = rot @ d.qvel[0:3]
+    alpha = rot @ d.qacc[0:3]
+    a_com = np.cross(alpha, c) + np.cross(omega, np.cross(omega, c))
+    reaction = mass * (a_com - m.opt.gravity) - self.muscle_force_vectors().sum(axis=0) - d.xfrc_applied[
+        idx.trunk, :3]
+    return rot.T @ reaction
+
+  def l5s1_compression(self) -> float:
+    """L5/S1 compression force, N (positive = pressing the joint together)."""
+    return float(self.l5s1_reaction()[2])
+
+  # -- sensed (proprioceptive, possibly delayed) state ----------------------
+  def proprioceptive_delay_s(self) -> float:
+    """Delay of the proprioceptive sensors, s."""
+    return float(self.model.sensor_delay[self.index.quat_sensor])
+
+  def sensed_angles(self) -> np.ndarray:
+    """Cardan angles from the (delayed) orientation sensor, rad, shape (3,)."""
+    return _quat_to_cardan(self.data.sensordata[self.index.quat])
+
+  def sensed_angular_velocity(self) -> np.ndarray:
+    """(Delayed) trunk angular velocity sensor, rad/s, shape (3,)."""
+    return self.data.sensordata[self.index.angvel].copy()
+
+  def sensed_muscle_lengths(self) -> np.ndarray:
+    """(Delayed) musculotendon length sensors, m, shape (18,)."""
+    return self.data.sensordata[self.index.lengths].copy()
+
+  def sensed_muscle_velocities(self) -> np.ndarray:
+    """(Delayed) musculotendon velocity sensors, m/s, shape (18,)."""
+    return self.data.sensordata[self.index.velocities].copy()
+
+  # -- episode start ---------------------------------------------------------
+  def after_reset(self):
+    """Recompute the state and fill the delay buffers with the initial readings.
+
+    MuJoCo's reset fills ``mjData.history`` with zeros; a delayed sensor would
+    then report a zero length (and a zero quaternion) for the first
+    ``delay`` seconds. Instead each delayed sensor's history is filled with
+    the current (undelayed) reading, so the episode starts as if the trunk
+    had rested in its initial state.
+    """
+    super().after_reset()
+    idx = self.index
+    if not len(idx.delayed):
+      return
+    m, d = self.model.ptr, self.data.ptr
+    current = {idx.quat_sensor: d.qpos[0:4], idx.angvel_sensor: d.qvel[0:3]}
+    for k, s in enumerate(idx.length_sensors):
+      current[s] = d.ten_length[idx.tendons[k]:idx.tendons[k] + 1]
+    for k, s in enumerate(idx.velocity_sensors):
+      current[s] = d.ten_velocity[idx.tendons[k]:idx.tendons[k] + 1]
+    for s in idx.delayed:
+      n = int(m.sensor_history[s, 0])
+      values = np.ascontiguousarray(np.tile(current[int(s)], (n, 1)), dtype=float)
+      mujoco.mj_initSensorHistory(m, d, int(s), None, values, 0.0)
+    super().after_reset()
+
+
+# --------------------------------------------------------------------------
+# Planning.
+# --------------------------------------------------------------------------
+
+def min_jerk_plan(model: mujoco.MjModel, start, target, duration_s: float,
+                  timestep_s: float = 0.001) -> trajectory.Trajectory:
+  """The closed-form minimum-jerk (quintic) rest-to-rest movement as a Trajectory.
+
+  ``q(t) = q0 + (qf - q0) (10 s^3 - 15 s^4 + 6 s^5)``, ``s = t / T``, per
+  Cardan angle (Flash & Hogan 1985); net torques from ``mj_inverse``.
+
+  Args:
+    model: the trunk model (for the torques).
+    start, target: Cardan angles (3,), rad.
+    duration_s: movement time T, s.
+    timestep_s: sampling interval, s.
+  """
+  start = trunk_model._check_angles(start, "start")  # pylint: disable=protected-access
+  target = trunk_model._check_angles(target, "target_rad")  # pylint: disable=protected-access
+  if not (np.isfinite(duration_s) and duration_s > 0):
+    raise InputError(f"duration_s: expected a positive number of seconds, got {duration_s!r}")
+  n = int(round(duration_s / timestep_s)) + 1
+  times = np.linspace(0.0, duration_s, n)
+  s = times / duration_s
+  delta = target - start
+  shape = 10 * s**3 - 15 * s**4 + 6 * s**5
+  d_shape = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration_s
+  dd_shape = (60 * s - 180 * s**2 + 120 * s**3) / duration_s**2
+  angles = start + shape[:, None] * delta
+  rates = d_shape[:, None] * delta
+  accelerations = dd_shape[:, None] * delta
+  qpos, qvel, qacc = trunk_model.cardan_to_ball(angles, rates, accelerations)
+  torques = inverse.net_joint_torques(model, qpos, qvel, qacc)
+  return trajectory.Trajectory(times, angles, rates, accelerations, qpos, qvel, qacc, torques, cost="min_jerk",
+                               coefficients=np.zeros((3, 0)), cost_value=0.0,
+                               diagnostics={"method": "closed-form quintic"})
+
+
+def plan(model: mujoco.MjModel, cost: str, start, target, duration_s: float) -> trajectory.Trajectory:
+  """The planned movement of the ``track`` task.
+
+  Uses :func:`mjtrunk.trajectory.optimize` when it exists; otherwise the
+  closed-form min-jerk quintic (the only cost accepted then).
+  """
+  optimize = getattr(trajectory, "optimize", None)
+  if optimize is None:
+    if cost not in _COSTS_WITHOUT_OPTIMIZER:
+      raise InputError(f"cost: expected one of {', '.join(_COSTS_WITHOUT_OPTIMIZER)}, got {cost!r}")
+    return min_jerk_plan(model, start, target, duration_s)
+  return optimize(cost, start, target, duration_s)
+
+
+class _Plan:
+  """A Trajectory evaluated at arbitrary times (linear interpolation, held at the ends)."""
+
+  def __init__(self, traj: trajectory.Trajectory):
+    self.trajectory = traj
+    self._t = np.asarray(traj.times_s, dtype=float)
+    self._angles = np.asarray(traj.angles_rad, dtype=float)
+    self._rates = np.asarray(traj.rates_rad_s, dtype=float)
+    steps = np.diff(self._t)
+    self._dt = float(steps[0]) if steps.size and np.allclose(steps, steps[0]) else None
+
+  def _at(self, values, time_s):
+    t = self._t
+    if time_s <= t[0]:
+      return values[0].copy()
+    if time_s >= t[-1]:
+      return values[-1].copy()
+    if self._dt is not None:  # uniform grid (the Trajectory contract): direct index
+      k = min(int((time_s - t[0]) / self._dt), t.shape[0] - 2)
+    else:
+      k = int(np.searchsorted(t, time_s, side="right")) - 1
+    w = (time_s - t[k]) / (t[k + 1] - t[k])
+    return (1 - w) * values[k] + w * values[k + 1]
+
+  def angles(self, time_s: float) -> np.ndarray:
+    return self._at(self._angles, time_s)
+
+  def rates(self, time_s: float) -> np.ndarray:
+    if time_s >= self._t[-1]:
+      return np.zeros(3)
+    return self._at(self._rates, time_s)
+
+
+# --------------------------------------------------------------------------
+# Tasks.
+# --------------------------------------------------------------------------
+
+def _check_angles(value, field) -> np.ndarray:
+  return trunk_model._check_angles(value, field).astype(float)  # pylint: disable=protected-access
+
+
+def _check_nonneg(value, field) -> float:
+  try:
+    value = float(value)
+  except (TypeError, ValueError):
+    raise InputError(f"{field}: expected a number >= 0, got {value!r}") from None
+  if not np.isfinite(value) or value < 0:
+    raise InputError(f"{field}: expected a number >= 0, got {value!r}")
+  return value
+
+
+def _check_range(value, field, minimum=0.0) -> tuple[float, float]:
+  try:
+    lo, hi = (float(v) for v in value)
+  except (TypeError, ValueError):
+    raise InputError(f"{field}: expected (low, high) with {minimum} <= low <= high, got {value!r}") from None
+  if not (np.isfinite(lo) and np.isfinite(hi) and minimum <= lo <= hi):
+    raise InputError(f"{field}: expected (low, high) with {minimum} <= low <= high, got {value!r}")
+  return lo, hi
+
+
+def _effort(physics: Physics) -> float:
+  """Effort factor ``(4 + mean_i(1 - a_i^2)) / 5`` in [0.8, 1]: 1 with no command, 0.8 at full.
+
+  ``mean_i(1 - a_i^2)`` equals ``tolerance(rms(a), bounds=(0, 0), margin=1,
+  value_at_margin=0, sigmoid="quadratic")``, one scalar call instead of 18
+  (the reward is computed every control step). ``a`` is the command clamped
+  to [0, 1], as MuJoCo applies it.
+  """
+  a = np.minimum(np.maximum(physics.data.ctrl, 0.0), 1.0)
+  rms = math.sqrt(float(a @ a) / a.shape[0])
+  small = rewards.tolerance(rms, bounds=(0.0, 0.0), margin=1.0, value_at_margin=0.0, sigmoid="quadratic")
+  return (4.0 + float(small)) / 5.0
+
+
+def _norm3(v) -> float:
+  return math.sqrt(float(v[0]) ** 2 + float(v[1]) ** 2 + float(v[2]) ** 2)
+
+
+class _TrunkTask(base.Task):
+  """Common parts: initial posture noise and the proprioceptive observations."""
+
+  def __init__(self, start_rad, initial_noise_rad: float, random=None):
+    super().__init__(random=random)
+    self._start = _check_angles(start_rad, "start_rad")
+    self._noise = _check_nonneg(initial_noise_rad, "initial_noise_rad")
+
+  def initialize_episode(self, physics):
+    angles = self._start + self.random.uniform(-self._noise, self._noise, size=3)
+    physics.data.qpos[0:4] = trunk_model.posture_to_qpos(angles)
+    physics.data.qvel[:] = 0.0
+    if physics.model.na:
+      physics.data.act[:] = 0.0
+    physics.data.ctrl[:] = 0.0
+    physics.data.xfrc_applied[:] = 0.0
+    super().initialize_episode(physics)
+
+  def _proprioception(self, physics) -> collections.OrderedDict:
+    obs = collections.OrderedDict()
+    obs["angles"] = physics.sensed_angles()
+    obs["angular_velocity"] = physics.sensed_angular_velocity()
+    obs["muscle_lengths"] = physics.sensed_muscle_lengths()
+    obs["muscle_velocities"] = physics.sensed_muscle_velocities()
+    obs["activations"] = physics.activations()
+    return obs
+
+
+class Track(_TrunkTask):
+  """Follow a planned flexion movement; the planned state is observed."""
+
+  def __init__(self, cost: str = "min_jerk", start_rad=(0.0, 0.0, 0.0), target_rad=_FLEX_TARGET_RAD,
+               duration_s: float = 1.0, initial_noise_rad: float = np.deg2rad(1.0), random=None):
+    super().__init__(start_rad, initial_noise_rad, random)
+    if not isinstance(cost, str):
+      raise InputError(f"cost: expected a cost name, got {cost!r}")
+    self.cost = cost
+    self._target = _check_angles(target_rad, "target_rad")
+    duration_s = float(duration_s)
+    if not (np.isfinite(duration_s) and duration_s > 0):
+      raise InputError(f"duration_s: expected a positive number of seconds, got {duration_s!r}")
+    self._duration = duration_s
+    self.plan: _Plan | None = None
+
+  def ensure_plan(self, physics) -> _Plan:
+    """The plan (computed once, on the first episode)."""
+    if self.plan is None:
+      self.plan = _Plan(plan(physics.model.ptr, self.cost, self._start, self._target, self._duration))
+    return self.plan
+
+  def initialize_episode(self, physics):
+    self.ensure_plan(physics)
+    super().initialize_episode(physics)
+
+  def get_observation(self, physics):
+    obs = self._proprioception(physics)
+    t = physics.data.time
+    obs["plan_angles"] = self.plan.angles(t)
+    obs["plan_rates"] = self.plan.rates(t)
+    return obs
+
+  def get_reward(self, physics):
+    error = _norm3(physics.trunk_angles() - self.plan.angles(physics.data.time))
+    accuracy = rewards.tolerance(error, bounds=(0.0, np.deg2rad(2.0)), margin=np.deg2rad(15.0),
+                                 sigmoid="gaussian")
+    return float(accuracy) * _effort(physics)
+
+
+class Flex(_TrunkTask):
+  """Reach and hold a flexed posture (default 60 deg) from upright."""
+
+  def __init__(self, target_rad=_FLEX_TARGET_RAD, initial_noise_rad: float = np.deg2rad(2.0), random=None):
+    super().__init__((0.0, 0.0, 0.0), initial_noise_rad, random)
+    self._target = _check_angles(target_rad, "target_rad")
+
+  def get_observation(self, physics):
+    obs = self._proprioception(physics)
+    obs["target_error"] = self._target - obs["angles"]
+    return obs
+
+  def get_reward(self, physics):
+    error = _norm3(physics.trunk_angles() - self._target)
+    accuracy = rewards.tolerance(error, bounds=(0.0, np.deg2rad(3.0)), margin=np.deg2rad(30.0),
+                                 sigmoid="gaussian")
+    speed = _norm3(physics.data.qvel)
+    still = rewards.tolerance(speed, bounds=(0.0, 0.1), margin=1.0, sigmoid="gaussian")
+    return float(accuracy) * (1.0 + float(still)) / 2.0 * _effort(physics)
+
+
+class Stabilize(_TrunkTask):
+  """Stay upright under a random perturbation moment pulse."""
+
+  def __init__(self, perturbation_range_nm=(10.0, 30.0), perturbation_duration_s: float = 0.07,
+               perturbation_onset_s=(0.3, 1.0), perturbation_direction: str = "sagittal",
+               initial_noise_rad: float = np.deg2rad(1.0), random=None):
+    super().__init__((0.0, 0.0, 0.0), initial_noise_rad, random)
+    self._range = _check_range(perturbation_range_nm, "perturbation_range_nm")
+    self._duration = _check_nonneg(perturbation_duration_s, "perturbation_duration_s")
+    self._onset_window = _check_range(perturbation_onset_s, "perturbation_onset_s")
+    if perturbation_direction not in ("sagittal", "horizontal"):
+      raise InputError(f"perturbation_direction: expected 'sagittal' or 'horizontal', got {perturbation_direction!r}")
+    self._direction = perturbation_direction
+    self.perturbation_moment_nm = np.zeros(3)
+    """World-frame moment of this episode's pulse, N m, shape (3,)."""
+    self.perturbation_onset_s = 0.0
+    """Onset of this episode's pulse, s."""
+
+  @property
+  def perturbation_duration_s(self) -> float:
+    return self._duration
+
+  def initialize_episode(self, physics):
+    super().initialize_episode(physics)
+    magnitude = self.random.uniform(*self._range)
+    if self._direction == "sagittal":
+      axis = np.array([0.0, self.random.choice([-1.0, 1.0]), 0.0])
+    else:
+      phi = self.random.uniform(0.0, 2 * np.pi)
+      axis = np.array([np.cos(phi), np.sin(phi), 0.0])
+    self.perturbation_moment_nm = magnitude * axis
+    self.perturbation_onset_s = float(self.random.uniform(*self._onset_window))
+
+  def perturbation_active(self, time_s: float) -> bool:
+    """Whether the pulse acts during the control step starting at ``time_s``."""
+    return self.perturbation_onset_s <= time_s + 1e-9 < self.perturbation_onset_s + self._duration
+
+  def before_step(self, action, physics):
+    super().before_step(action, physics)
+    trunk = physics.index.trunk
+    if self.perturbation_active(physics.data.time):
+      physics.data.xfrc_applied[trunk, 3:6] = self.perturbation_moment_nm
+    else:
+      physics.data.xfrc_applied[trunk, 3:6] = 0.0
+
+  def get_observation(self, physics):
+    return self._proprioception(physics)
+
+  def get_reward(self, physics):
+    error = _norm3(physics.trunk_angles())
+    accuracy = rewards.tolerance(error, bounds=(0.0, np.deg2rad(2.0)), margin=np.deg2rad(20.0),
+                                 sigmoid="gaussian")
+    return float(accuracy) * _effort(physics)
+
+
+# --------------------------------------------------------------------------
+# Task factories.
+# --------------------------------------------------------------------------
+
+def _environment(task, time_limit, proprioceptive_delay_s, activation_dynamics, environment_kwargs):
+  physics = Physics.from_xml_string(*get_model_and_assets(proprioceptive_delay_s, activation_dynamics))
+  environment_kwargs = dict(environment_kwargs or {})
+  if "n_sub_steps" not in environment_kwargs and "control_timestep" not in environment_kwargs:
+    environment_kwargs["n_sub_steps"] = int(round(CONTROL_TIMESTEP_S / physics.timestep()))
+  time_limit = _check_nonneg(time_limit, "time_limit")
+  return control.Environment(physics, task, time_limit=time_limit, **environment_kwargs)
+
+
+@SUITE.add("benchmarking")
+def track(time_limit: float = 1.5, cost: str = "min_jerk", target_rad=_FLEX_TARGET_RAD, duration_s: float = 1.0,
+          initial_noise_rad: float = np.deg2rad(1.0), proprioceptive_delay_s: float = 0.0,
+          activation_dynamics: bool = False, random=None, environment_kwargs=None):
+  """Follow the optimal flexion trajectory of ``cost`` (upright to 60 deg in 1 s, then hold)."""
+  task = Track(cost=cost, target_rad=target_rad, duration_s=duration_s, initial_noise_rad=initial_noise_rad,
+               random=random)
+  return _environment(task, time_limit, proprioceptive_delay_s, activation_dynamics, environment_kwargs)
+
+
+@SUITE.add("benchmarking")
+def flex(time_limit: float = 2.0, target_rad=_FLEX_TARGET_RAD, initial_noise_rad: float = np.deg2rad(2.0),
+         proprioceptive_delay_s: float = 0.0, activation_dynamics: bool = False, random=None,
+         environment_kwargs=None):
+  """Reach and hold 60 deg flexion from upright."""
+  task = Flex(target_rad=target_rad, initial_noise_rad=initial_noise_rad, random=random)
+  return _environment(task, time_limit, proprioceptive_delay_s, activation_dynamics, environment_kwargs)
+
+
+@SUITE.add("benchmarking")
+def stabilize(time_limit: float = 2.0, perturbation_range_nm=(10.0, 30.0), perturbation_duration_s: float = 0.07,
+              perturbation_onset_s=(0.3, 1.0), perturbation_direction: str = "sagittal",
+              initial_noise_rad: float = np.deg2rad(1.0), proprioceptive_delay_s: float = 0.0,
+              activation_dynamics: bool = False, random=None, environment_kwargs=None):
+  """Stay upright under a random perturbation moment pulse."""
+  task = Stabilize(perturbation_range_nm=perturbation_range_nm, perturbation_duration_s=perturbation_duration_s,
+                   perturbation_onset_s=perturbation_onset_s, perturbation_direction=perturbation_direction,
+                   initial_noise_rad=initial_noise_rad, random=random)
+  return _environment(task, time_limit, proprioceptive_delay_s, activation_dynamics, environment_kwargs)
