@@ -1,0 +1,160 @@
+"""``mjtrunk render``: a headless MP4 (and optionally a PNG strip of stills) of one run.
+
+The run is described by a scenario file (see :mod:`mjtrunk.scenario`) or by
+the default scenario (the paper's task), with the simulate options applied on
+top (``--gain 150`` overrides ``reflex.gain``). For a scenario with a ``vary``
+grid, ``--variant K`` picks the K-th run of the grid (0-based, in the order
+of :meth:`mjtrunk.scenario.Scenario.variants`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import sys
+
+from mjtrunk.cli import common
+from mjtrunk.errors import InputError
+
+# Decision: a perturbation given only by its moment starts at 0.15 s and lasts
+# 0.07 s (the paper's Cases 4 and 5).
+DEFAULT_PERTURB_START_S = 0.15
+DEFAULT_PERTURB_DURATION_S = 0.07
+
+
+def register(subparsers) -> None:
+  p = subparsers.add_parser("render", help="render a movement or perturbation response to MP4 (headless)")
+  p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario file (.toml or .json); "
+                 "the simulate options below override its values")
+  p.add_argument("--variant", type=int, default=0, help="run of the scenario's vary grid, 0-based (default 0)")
+  g = p.add_argument_group("simulate options")
+  g.add_argument("--cost", help="trajectory cost (min_jerk, min_peak_torque, min_energy)")
+  g.add_argument("--gain", type=float, help="spindle reflex gain G_s")
+  g.add_argument("--delay-ms", type=float, help="reflex delay, ms")
+  g.add_argument("--perturb-flexion-nm", type=float, help="flexion perturbation moment, N m (+ = flexion)")
+  g.add_argument("--perturb-start", type=float, help=f"perturbation onset, s (default {DEFAULT_PERTURB_START_S})")
+  g.add_argument("--perturb-duration", type=float,
+                 help=f"perturbation duration, s (default {DEFAULT_PERTURB_DURATION_S})")
+  g.add_argument("--no-reflex", action="store_true", help="switch the spindle reflex off")
+  v = p.add_argument_group("video options")
+  v.add_argument("--out", required=True, help="output .mp4 file (written atomically)")
+  v.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+  v.add_argument("--size", default="640x480", help="WIDTHxHEIGHT, even pixels (default 640x480)")
+  v.add_argument("--camera", default="side", help="side, front or both (default side)")
+  v.add_argument("--stills", help="also write a PNG strip of stills of the perturbation response")
+  v.add_argument("--n-stills", type=int, default=6, help="number of stills (default 6)")
+  v.add_argument("--progress", action="store_true", help="show a progress bar")
+  p.add_argument("--json", action="store_true", help="print a JSON summary")
+  p.set_defaults(func=run)
+
+
+def scenario_from_args(args):
+  """The :class:`mjtrunk.scenario.Scenario` of one run: file (or default), variant, option overrides."""
+  from mjtrunk import scenario as scenario_lib
+  base = scenario_lib.load(args.scenario) if args.scenario else scenario_lib.default()
+  runs = base.variants()
+  if not 0 <= args.variant < len(runs):
+    raise InputError(f"variant: expected 0..{len(runs) - 1} for {len(runs)} run(s) of the vary grid, "
+                     f"got {args.variant}")
+  overrides, scn = runs[args.variant]
+  changes = {}
+  if args.cost is not None:
+    changes["movement.cost"] = args.cost
+  if args.gain is not None:
+    changes["reflex.gain"] = args.gain
+  if args.delay_ms is not None:
+    changes["reflex.delay_ms"] = args.delay_ms
+  if args.no_reflex:
+    changes["reflex.enabled"] = False
+  perturbations = scn["perturbation"]
+  if args.perturb_flexion_nm is not None:
+    perturbations = [{"moment_nm": [0.0, args.perturb_flexion_nm, 0.0],
+                      "start_s": DEFAULT_PERTURB_START_S, "duration_s": DEFAULT_PERTURB_DURATION_S}]
+  if args.perturb_start is not None or args.perturb_duration is not None:
+    if len(perturbations) != 1:
+      raise InputError("perturb-start/perturb-duration: need exactly one perturbation "
+                       f"(give --perturb-flexion-nm), the run has {len(perturbations)}")
+    if args.perturb_start is not None:
+      perturbations[0]["start_s"] = args.perturb_start
+    if args.perturb_duration is not None:
+      perturbations[0]["duration_s"] = args.perturb_duration
+  if perturbations != scn["perturbation"]:
+    changes["perturbation"] = perturbations
+  return scn.replace(changes) if changes else scn
+
+
+def _label(scn) -> str:
+  label = scn.name
+  return "" if label == "scenario" else label
+
+
+def planned_input(scn):
+  """The planned movement of a scenario with its feed-forward activations (no simulation)."""
+  from mjtrunk import activation, trajectory
+  from mjtrunk.model import TrunkModel
+  from mjtrunk.render import RenderInput
+  model = TrunkModel()
+  traj = trajectory.optimize(scn["movement.cost"], start=[math.radians(a) for a in scn["movement.start_deg"]],
+                             target=[math.radians(a) for a in scn["movement.target_deg"]],
+                             duration_s=scn["movement.duration_s"], n_basis=scn["movement.n_basis"],
+                             dt_s=scn["movement.dt_s"], model=model.model)
+  acts = activation.static_optimization(model, traj, stability_constraint=scn["activation.stability"],
+                                        q=scn["activation.q"])
+  return RenderInput(times_s=traj.times_s, qpos=traj.qpos, activations=acts.activations,
+                     case=(_label(scn) + " (planned)").strip())
+
+
+def build_input(scn):
+  """What to render for a scenario: the simulated run when :mod:`mjtrunk.simulate` exists, else the plan.
+
+  Hook: a module ``mjtrunk.simulate`` providing ``simulate_scenario(scenario)``
+  (a result readable by :func:`mjtrunk.render.from_simulation`) is used when
+  present; otherwise the planned movement is rendered and a note is printed.
+  """
+  from mjtrunk import render
+  try:
+    simulate = importlib.import_module("mjtrunk.simulate")
+  except ModuleNotFoundError as e:
+    if e.name != "mjtrunk.simulate":
+      raise
+    simulate = None
+  runner = getattr(simulate, "simulate_scenario", None)
+  if runner is None or not scn["simulation.enabled"]:
+    if simulate is None or runner is None:
+      print("mjtrunk render: note: the closed-loop simulation is not available; rendering the planned "
+            "movement (no perturbation response)", file=sys.stderr)
+    return planned_input(scn)
+  inp = render.from_simulation(runner(scn))
+  if not inp.case:
+    inp = dataclasses.replace(inp, case=_label(scn))
+  return inp
+
+
+def run(args) -> int:
+  from mjtrunk import render
+  size = render.check_size(render.parse_size(args.size))
+  camera = render.check_camera(args.camera)
+  fps = render.check_fps(args.fps)
+  if args.stills is not None and not str(args.stills).lower().endswith(".png"):
+    raise InputError(f"stills: expected a .png file name, got {args.stills!r}")
+  if not str(args.out).lower().endswith(".mp4"):
+    raise InputError(f"out: expected a .mp4 file name, got {args.out!r}")
+  scn = scenario_from_args(args)
+  renderer = render.TrunkRenderer(size, camera)  # checks the offscreen buffer before any simulation
+  try:
+    inp = build_input(scn)
+    out = render.render_video(inp, args.out, fps=fps, renderer=renderer, progress=args.progress)
+    summary = render.describe(out, inp, fps=fps, renderer_size=size, camera=camera)
+    if args.stills:
+      stills_size = (max(render.MIN_SIZE[0], size[0] // 2 // 2 * 2), max(render.MIN_SIZE[1], size[1] // 2 // 2 * 2))
+      summary["stills"] = str(render.render_stills(inp, args.stills, n=args.n_stills, size=stills_size,
+                                                   camera="side" if camera == "both" else camera))
+  finally:
+    renderer.close()
+  if args.json:
+    common.print_json(summary)
+  else:
+    print(f"wrote {summary['out']}: {summary['frames']} frames at {fps:g} fps, {summary['size']}, camera {camera}"
+          + (f"; stills {summary['stills']}" if "stills" in summary else ""))
+  return 0
