@@ -52,3 +52,128 @@ def net_joint_torques(model: mujoco.MjModel, qpos, qvel, qacc, external=None,
   if external is not None:
     torques -= np.asarray(external, dtype=float).reshape(n, model.nv)
   return torques
+
+
+# --------------------------------------------------------------------------
+# L5/S1 joint reaction and muscle moment arms over a movement (methods §9).
+# --------------------------------------------------------------------------
+
+import dataclasses  # noqa: E402  (appended section)
+
+from mjtrunk.model import TrunkModel  # noqa: E402
+
+
+def muscle_force_vectors(model: TrunkModel, tensions_n) -> tuple[np.ndarray, np.ndarray]:
+  """Each muscle's force on the trunk at the model's current position stage.
+
+  The force acts at the last point of the tendon path (the insertion site,
+  trunk-fixed) along the path's last segment, towards the point before it
+  (the origin site, or the tangent point on a pelvis-fixed wrap cylinder),
+  read from ``data.wrap_xpos`` via ``ten_wrapadr`` / ``ten_wrapnum``. For a
+  shortest path this is exactly the force whose moment is MuJoCo's
+  ``qfrc_actuator`` (only the insertion moves with the trunk).
+
+  Args:
+    model: a :class:`mjtrunk.model.TrunkModel` after ``set_state`` (or any
+      ``mj_fwdPosition`` of its ``data``).
+    tensions_n: ``(n_muscles,)`` tensions, N (>= 0 pulls).
+
+  Returns:
+    ``(forces, points)``: world-frame force vectors ``(n_muscles, 3)``, N, and
+    their application points ``(n_muscles, 3)``, m.
+  """
+  m, d = model.model, model.data
+  tensions = np.asarray(tensions_n, dtype=float)
+  if tensions.shape != (model.n_muscles,):
+    raise InputError(f"tensions_n: expected shape ({model.n_muscles},), got {tensions.shape}")
+  forces = np.zeros((model.n_muscles, 3))
+  points = np.zeros((model.n_muscles, 3))
+  path = d.wrap_xpos.reshape(-1, 3)  # the Python binding stores two points per row
+  for i, t in enumerate(model.tendon_ids):
+    adr, num = d.ten_wrapadr[t], d.ten_wrapnum[t]
+    if num < 2:
+      raise InputError(f"tendon {m.tendon(t).name}: path has fewer than two points")
+    last, before = path[adr + num - 1], path[adr + num - 2]
+    seg = before - last
+    forces[i] = tensions[i] * seg / np.linalg.norm(seg)
+    points[i] = last
+  return forces, points
+
+
+@dataclasses.dataclass(frozen=True)
+class JointReaction:
+  """Force of the pelvis on the trunk at L5/S1, trunk frame, along a movement.
+
+  Attributes:
+    times_s: ``(n_frames,)``.
+    force_trunk_n: ``(n_frames, 3)`` ``R = m a - sum F_muscle - m g``, N, trunk axes.
+    compression_n: ``(n_frames,)`` ``R . e_z`` (positive pushes into the joint), N.
+    anterior_shear_n: ``(n_frames,)`` ``R . e_x``, N.
+    lateral_shear_n: ``(n_frames,)`` ``R . e_y`` (positive to the left), N.
+    muscle_forces_trunk_n: ``(n_frames, n_muscles, 3)`` muscle force vectors on the trunk, N, trunk axes.
+  """
+
+  times_s: np.ndarray
+  force_trunk_n: np.ndarray
+  compression_n: np.ndarray
+  anterior_shear_n: np.ndarray
+  lateral_shear_n: np.ndarray
+  muscle_forces_trunk_n: np.ndarray
+
+
+def joint_reaction(model: TrunkModel, trajectory, tensions_n, external_forces_n=None) -> JointReaction:
+  """L5/S1 reaction (compression, anterior and lateral shear) along a movement.
+
+  ``R = m a_com - sum_i F_i - m g``, with ``m`` and the COM those of the trunk
+  subtree (a hand load built into the model included), ``a_com`` from the
+  trajectory's ``qvel``/``qacc`` (``dw x c + w x (w x c)`` in the trunk frame)
+  and ``F_i`` from :func:`muscle_force_vectors`.
+
+  Args:
+    model: :class:`mjtrunk.model.TrunkModel`.
+    trajectory: a :class:`mjtrunk.trajectory.Trajectory` (times_s, qpos, qvel, qacc).
+    tensions_n: ``(n_frames, n_muscles)`` muscle tensions, N (e.g.
+      ``ActivationResult.tensions_n``).
+    external_forces_n: optional ``(n_frames, 3)`` other external forces on the
+      trunk, N, trunk axes (subtracted like the muscle forces).
+
+  Returns:
+    :class:`JointReaction`.
+  """
+  m, d = model.model, model.data
+  n = trajectory.n_frames
+  tensions = np.asarray(tensions_n, dtype=float)
+  if tensions.shape != (n, model.n_muscles):
+    raise InputError(f"tensions_n: expected shape ({n}, {model.n_muscles}), got {tensions.shape}")
+  mass = float(m.body_subtreemass[model.trunk_id])
+  out = np.zeros((n, 3))
+  muscle = np.zeros((n, model.n_muscles, 3))
+  for k in range(n):
+    model.set_state(trajectory.qpos[k])
+    rot = d.xmat[model.trunk_id].reshape(3, 3)
+    c = rot.T @ (d.subtree_com[model.trunk_id] - d.xpos[model.trunk_id])
+    w, dw = np.asarray(trajectory.qvel[k], dtype=float), np.asarray(trajectory.qacc[k], dtype=float)
+    a_com = np.cross(dw, c) + np.cross(w, np.cross(w, c))
+    g = rot.T @ m.opt.gravity
+    forces, _ = muscle_force_vectors(model, tensions[k])
+    muscle[k] = forces @ rot  # rows: R^T f
+    out[k] = mass * a_com - muscle[k].sum(axis=0) - mass * g
+  if external_forces_n is not None:
+    out -= np.asarray(external_forces_n, dtype=float).reshape(n, 3)
+  return JointReaction(np.asarray(trajectory.times_s, dtype=float).copy(), out, out[:, 2].copy(),
+                       out[:, 0].copy(), out[:, 1].copy(), muscle)
+
+
+def moment_arms_over_motion(model: TrunkModel, trajectory, frame: str = "pelvis") -> np.ndarray:
+  """Moment arms of all muscles along a movement (the paper's Figure 9A), m.
+
+  Args:
+    model: :class:`mjtrunk.model.TrunkModel`.
+    trajectory: a :class:`mjtrunk.trajectory.Trajectory` (qpos).
+    frame: ``"pelvis"`` or ``"trunk"`` axes (see :meth:`TrunkModel.moment_arms`);
+      component 1 (y) is the flexion axis in both for a sagittal movement.
+
+  Returns:
+    ``(n_frames, n_muscles, 3)``: moment per newton of tension (``-dl/dq``).
+  """
+  return np.stack([model.moment_arms(q, frame=frame) for q in np.asarray(trajectory.qpos, dtype=float)])
