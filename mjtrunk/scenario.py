@@ -247,8 +247,8 @@ def _validate_vary(table) -> dict:
 
 def _check_cross_fields(data: dict) -> None:
   from mjtrunk import trajectory  # the cost registry lives with the planner
-  costs = getattr(trajectory, "COSTS", None)
-  if costs is not None and data["movement"]["cost"] not in costs:
+  costs = trajectory.cost_names()
+  if data["movement"]["cost"] not in costs:
     raise InputError(f"movement.cost: unknown cost {data['movement']['cost']!r}; "
                      f"expected one of {', '.join(sorted(costs))}")
   for i, p in enumerate(data["perturbation"]):

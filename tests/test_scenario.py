@@ -190,3 +190,8 @@ def test_indexed_key_paths():
     s.replace({"movement.target_deg[0]": 400.0})
   assert scenario.field_at("perturbation[0].start_s").kind == "number"
   assert scenario.field_at("reflex.gainz") is None
+
+
+def test_unknown_cost_lists_the_registered_ones():
+  with pytest.raises(InputError, match=r"^movement\.cost: unknown cost 'min_fun'; expected one of .*min_energy.*min_jerk"):
+    scenario.from_dict({"movement": {"cost": "min_fun"}})
