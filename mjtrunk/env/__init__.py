@@ -9,7 +9,8 @@ role of ``dm_control.suite`` for the one ``trunk`` domain::
   while not time_step.last():
     time_step = environment.step(policy(time_step))
 
-``SUITE`` holds the tagged task factories; ``ALL_TASKS`` is the tuple of task
+``SUITE`` holds the tagged task factories (tag ``paper``: ``track`` and
+``stabilize``); ``ALL_TASKS`` is the tuple of task
 names (Decision: plain names, not dm_control's ``(domain, task)`` pairs, since
 there is one domain and ``load`` takes the task name only). The
 observation/action tables, rewards and task options are documented in
@@ -33,7 +34,12 @@ from mjtrunk.errors import InputError
 DOMAIN_NAME = trunk.DOMAIN_NAME
 SUITE = trunk.SUITE
 ALL_TASKS: tuple[str, ...] = tuple(SUITE.keys())
-BENCHMARKING: tuple[str, ...] = tuple(SUITE.tagged("benchmarking").keys())
+PAPER: tuple[str, ...] = tuple(SUITE.tagged("paper").keys())
+"""Tasks built on the paper's experiments (its min-jerk flexion; its perturbation pulse).
+
+Decision: no task is tagged ``benchmarking``: dm_control reserves that tag
+for tasks with actions in [-1, 1], and trunk actions are activations in [0, 1].
+"""
 
 
 def load(task_name: str, task_kwargs: dict | None = None, environment_kwargs: dict | None = None,

@@ -39,10 +39,16 @@ angular_velocity   (3,)   trunk angular velocity in trunk axes (P)              
 muscle_lengths     (18,)  musculotendon lengths, action order (P)                 m
 muscle_velocities  (18,)  musculotendon velocities, + = lengthening (P)           m/s
 activations        (18,)  current activations (= last command without dynamics)   1
-plan_angles        (3,)   ``track`` only: planned Cardan angles now               rad
-plan_rates         (3,)   ``track`` only: planned Cardan angle rates now          rad/s
-target_error       (3,)   ``flex`` only: target minus (sensed) angles             rad
+plan_offset        (3,)   ``track``: planned Cardan angles now minus ``angles``   rad
+plan_velocity_...  (3,)   ``track``: ``plan_velocity_offset``, planned trunk      rad/s
+                          angular velocity now minus ``angular_velocity``
+target_error       (3,)   ``flex``: target angles minus ``angles``                rad
 =================  =====  ======================================================  =======
+
+The planned state is observed relative to the sensed one (``planned angles =
+angles + plan_offset``), so that no observation element is constant (a
+sagittal plan has constant zero lateral and twist angles); the same holds
+for ``target_error``.
 
 With ``flat_observation=True`` (an ``environment_kwargs`` entry) the keys are
 concatenated in the order listed (``track``: 3+3+18+18+18+3+3 = 66 values;
@@ -99,6 +105,7 @@ from __future__ import annotations
 
 import collections
 import math
+import types
 
 import mujoco
 import numpy as np
@@ -121,7 +128,6 @@ CONTROL_TIMESTEP_S = 0.01
 
 _FLEX_TARGET_RAD = (np.pi / 3, 0.0, 0.0)
 _PROPRIOCEPTIVE_SENSORS = ("l5s1_quat", "l5s1_angvel")  # plus <muscle>_length / <muscle>_velocity
-_COSTS_WITHOUT_OPTIMIZER = ("min_jerk",)
 
 
 # --------------------------------------------------------------------------
@@ -201,14 +207,6 @@ class _Index:
     if np.array_equal(self.velocities, self.velocities[0] + np.arange(model.nu)):
       self.velocities = slice(int(self.velocities[0]), int(self.velocities[0]) + model.nu)
     self.delayed = np.flatnonzero(model.sensor_delay > 0)
-    # Trunk-body sites of every tendon path (the attachments whose pull acts on the trunk).
-    self.trunk_sites = []
-    for t in self.tendons:
-      adr0, num = model.tendon_adr[t], model.tendon_num[t]
-      sites = [int(model.wrap_objid[k]) for k in range(adr0, adr0 + num)
-               if model.wrap_type[k] == mujoco.mjtWrap.mjWRAP_SITE
-               and model.site_bodyid[model.wrap_objid[k]] == self.trunk]
-      self.trunk_sites.append(sites)
 
 
 def _quat_to_cardan(q) -> np.ndarray:
@@ -240,10 +238,12 @@ class Physics(dm_mujoco.Physics):
   """
 
   _mjtrunk_index: _Index | None = None
+  _mjtrunk_models = None
 
   def _reload_from_data(self, data):
     super()._reload_from_data(data)
     self._mjtrunk_index = None
+    self._mjtrunk_models = None
 
   @property
   def index(self) -> _Index:
@@ -294,53 +294,43 @@ class Physics(dm_mujoco.Physics):
     """Muscle tensions (active + passive), N, >= 0, shape (18,): ``-actuator_force``."""
     return -self.data.actuator_force.copy()
 
+  def _trunk_models(self):
+    """Two :class:`mjtrunk.model.TrunkModel` views of this model: one reading this
+    physics' ``mjData`` (never written), one with its own scratch ``mjData``."""
+    if self._mjtrunk_models is None:
+      reader = trunk_model.TrunkModel(self.model.ptr)
+      reader.data = self.data.ptr  # read-only use: inverse.muscle_force_vectors only reads
+      self._mjtrunk_models = (reader, trunk_model.TrunkModel(self.model.ptr))
+    return self._mjtrunk_models
+
   def muscle_force_vectors(self) -> np.ndarray:
     """Force each muscle exerts on the trunk, world frame, N, shape (18, 3).
 
-    Tension times the unit vectors from each trunk attachment site along the
-    tendon path (``wrap_xpos``) towards its neighbouring path points.
+    :func:`mjtrunk.inverse.muscle_force_vectors` at the current positions:
+    tension along the tendon path's last segment (``wrap_xpos``).
     """
-    d, idx = self.data.ptr, self.index
-    tension = -d.actuator_force
-    out = np.zeros((len(idx.tendons), 3))
-    # mjData stores the path points flat (3 numbers and 1 object id each); the
-    # bindings shape them (nwrap, 6) and (nwrap, 2).
-    all_points = d.wrap_xpos.reshape(-1, 3)
-    all_objects = d.wrap_obj.reshape(-1)
-    for i, t in enumerate(idx.tendons):
-      adr, num = d.ten_wrapadr[t], d.ten_wrapnum[t]
-      points = all_points[adr:adr + num]
-      for site in idx.trunk_sites[i]:
-        hits = np.flatnonzero((all_objects[adr:adr + num] == -1)
-                              & (np.abs(points - d.site_xpos[site]).max(axis=1) < 1e-12))
-        for j in hits:
-          for k in (j - 1, j + 1):
-            if 0 <= k < num:
-              seg = points[k] - points[j]
-              length = np.linalg.norm(seg)
-              if length > 0:
-                out[i] += tension[i] * seg / length
-    return out
+    reader, _ = self._trunk_models()
+    return inverse.muscle_force_vectors(reader, self.muscle_forces())[0]
 
   def l5s1_reaction(self) -> np.ndarray:
-    """L5/S1 reaction (compression, anterior shear, lateral shear), N, shape (3,).
+    """L5/S1 reaction force in trunk axes (anterior shear, lateral shear, compression), N, (3,).
 
-    ``R = m (a_com - g) - sum F_muscle - F_external`` is the force the pelvis
-    exerts on the trunk (methods section 9), expressed in trunk axes:
-    compression = R . e_z (positive into the joint), anterior shear = R . e_x,
-    lateral shear = R . e_y. ``m`` and the COM are the trunk's subtree (a hand
-    load included); external forces are ``xfrc_applied`` on the trunk.
+    :func:`mjtrunk.inverse.joint_reaction` at the current state:
+    ``R = m a_com - sum F_muscle - m g - F_external``, the force the pelvis
+    exerts on the trunk (methods section 9); ``R . e_z`` is the compression
+    (positive into the joint), ``R . e_x`` the anterior and ``R . e_y`` the
+    lateral shear. ``a_com`` uses ``qacc`` (see the module's Decision on the
+    acceleration stage); external forces are ``xfrc_applied`` on the trunk
+    (the tasks' perturbations are pure moments and add none).
     """
-    m, d, idx = self.model.ptr, self.data.ptr, self.index
-    rot = d.xmat[idx.trunk].reshape(3, 3)
-    mass = m.body_subtreemass[idx.trunk]
-    c = d.subtree_com[idx.trunk] - d.xanchor[idx.joint]
-    omega = rot @ d.qvel[0:3]
-    alpha = rot @ d.qacc[0:3]
-    a_com = np.cross(alpha, c) + np.cross(omega, np.cross(omega, c))
-    reaction = mass * (a_com - m.opt.gravity) - self.muscle_force_vectors().sum(axis=0) - d.xfrc_applied[
-        idx.trunk, :3]
-    return rot.T @ reaction
+    _, scratch = self._trunk_models()
+    d, trunk = self.data, self.index.trunk
+    rot = d.xmat[trunk].reshape(3, 3)
+    state = types.SimpleNamespace(n_frames=1, times_s=np.array([d.time]), qpos=d.qpos[None, 0:4].copy(),
+                                  qvel=d.qvel[None, 0:3].copy(), qacc=d.qacc[None, 0:3].copy())
+    external = (rot.T @ d.xfrc_applied[trunk, :3])[None]
+    reaction = inverse.joint_reaction(scratch, state, self.muscle_forces()[None], external)
+    return reaction.force_trunk_n[0].copy()
 
   def l5s1_compression(self) -> float:
     """L5/S1 compression force, N (positive = pressing the joint together)."""
@@ -398,52 +388,16 @@ class Physics(dm_mujoco.Physics):
 # Planning.
 # --------------------------------------------------------------------------
 
-def min_jerk_plan(model: mujoco.MjModel, start, target, duration_s: float,
-                  timestep_s: float = 0.001) -> trajectory.Trajectory:
-  """The closed-form minimum-jerk (quintic) rest-to-rest movement as a Trajectory.
-
-  ``q(t) = q0 + (qf - q0) (10 s^3 - 15 s^4 + 6 s^5)``, ``s = t / T``, per
-  Cardan angle (Flash & Hogan 1985); net torques from ``mj_inverse``.
+def plan(model: mujoco.MjModel, cost: str, start, target, duration_s: float) -> trajectory.Trajectory:
+  """The planned movement of the ``track`` task: :func:`mjtrunk.trajectory.optimize`.
 
   Args:
-    model: the trunk model (for the torques).
+    model: the environment's model (its ``mj_inverse`` gives the torques).
+    cost: a registered cost name (``min_jerk``, ``min_peak_torque``, ``min_energy``...).
     start, target: Cardan angles (3,), rad.
-    duration_s: movement time T, s.
-    timestep_s: sampling interval, s.
+    duration_s: movement time, s.
   """
-  start = trunk_model._check_angles(start, "start")  # pylint: disable=protected-access
-  target = trunk_model._check_angles(target, "target_rad")  # pylint: disable=protected-access
-  if not (np.isfinite(duration_s) and duration_s > 0):
-    raise InputError(f"duration_s: expected a positive number of seconds, got {duration_s!r}")
-  n = int(round(duration_s / timestep_s)) + 1
-  times = np.linspace(0.0, duration_s, n)
-  s = times / duration_s
-  delta = target - start
-  shape = 10 * s**3 - 15 * s**4 + 6 * s**5
-  d_shape = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration_s
-  dd_shape = (60 * s - 180 * s**2 + 120 * s**3) / duration_s**2
-  angles = start + shape[:, None] * delta
-  rates = d_shape[:, None] * delta
-  accelerations = dd_shape[:, None] * delta
-  qpos, qvel, qacc = trunk_model.cardan_to_ball(angles, rates, accelerations)
-  torques = inverse.net_joint_torques(model, qpos, qvel, qacc)
-  return trajectory.Trajectory(times, angles, rates, accelerations, qpos, qvel, qacc, torques, cost="min_jerk",
-                               coefficients=np.zeros((3, 0)), cost_value=0.0,
-                               diagnostics={"method": "closed-form quintic"})
-
-
-def plan(model: mujoco.MjModel, cost: str, start, target, duration_s: float) -> trajectory.Trajectory:
-  """The planned movement of the ``track`` task.
-
-  Uses :func:`mjtrunk.trajectory.optimize` when it exists; otherwise the
-  closed-form min-jerk quintic (the only cost accepted then).
-  """
-  optimize = getattr(trajectory, "optimize", None)
-  if optimize is None:
-    if cost not in _COSTS_WITHOUT_OPTIMIZER:
-      raise InputError(f"cost: expected one of {', '.join(_COSTS_WITHOUT_OPTIMIZER)}, got {cost!r}")
-    return min_jerk_plan(model, start, target, duration_s)
-  return optimize(cost, start, target, duration_s)
+  return trajectory.optimize(cost, start=start, target=target, duration_s=duration_s, model=model)
 
 
 class _Plan:
@@ -454,6 +408,7 @@ class _Plan:
     self._t = np.asarray(traj.times_s, dtype=float)
     self._angles = np.asarray(traj.angles_rad, dtype=float)
     self._rates = np.asarray(traj.rates_rad_s, dtype=float)
+    self._qvel = np.asarray(traj.qvel, dtype=float)
     steps = np.diff(self._t)
     self._dt = float(steps[0]) if steps.size and np.allclose(steps, steps[0]) else None
 
@@ -474,9 +429,16 @@ class _Plan:
     return self._at(self._angles, time_s)
 
   def rates(self, time_s: float) -> np.ndarray:
+    """Planned Cardan angle rates, rad/s, (3,) (zero after the movement)."""
     if time_s >= self._t[-1]:
       return np.zeros(3)
     return self._at(self._rates, time_s)
+
+  def angular_velocity(self, time_s: float) -> np.ndarray:
+    """Planned trunk-frame angular velocity, rad/s, (3,) (zero after the movement)."""
+    if time_s >= self._t[-1]:
+      return np.zeros(3)
+    return self._at(self._qvel, time_s)
 
 
 # --------------------------------------------------------------------------
@@ -561,6 +523,7 @@ class Track(_TrunkTask):
     super().__init__(start_rad, initial_noise_rad, random)
     if not isinstance(cost, str):
       raise InputError(f"cost: expected a cost name, got {cost!r}")
+    trajectory.get_cost(cost)  # InputError naming the registered costs
     self.cost = cost
     self._target = _check_angles(target_rad, "target_rad")
     duration_s = float(duration_s)
@@ -582,12 +545,13 @@ class Track(_TrunkTask):
   def get_observation(self, physics):
     obs = self._proprioception(physics)
     t = physics.data.time
-    obs["plan_angles"] = self.plan.angles(t)
-    obs["plan_rates"] = self.plan.rates(t)
+    plan = self.ensure_plan(physics)  # observation_spec() may ask before the first reset
+    obs["plan_offset"] = plan.angles(t) - obs["angles"]
+    obs["plan_velocity_offset"] = plan.angular_velocity(t) - obs["angular_velocity"]
     return obs
 
   def get_reward(self, physics):
-    error = _norm3(physics.trunk_angles() - self.plan.angles(physics.data.time))
+    error = _norm3(physics.trunk_angles() - self.ensure_plan(physics).angles(physics.data.time))
     accuracy = rewards.tolerance(error, bounds=(0.0, np.deg2rad(2.0)), margin=np.deg2rad(15.0),
                                  sigmoid="gaussian")
     return float(accuracy) * _effort(physics)
@@ -682,7 +646,7 @@ def _environment(task, time_limit, proprioceptive_delay_s, activation_dynamics, 
   return control.Environment(physics, task, time_limit=time_limit, **environment_kwargs)
 
 
-@SUITE.add("benchmarking")
+@SUITE.add("paper")
 def track(time_limit: float = 1.5, cost: str = "min_jerk", target_rad=_FLEX_TARGET_RAD, duration_s: float = 1.0,
           initial_noise_rad: float = np.deg2rad(1.0), proprioceptive_delay_s: float = 0.0,
           activation_dynamics: bool = False, random=None, environment_kwargs=None):
@@ -692,7 +656,7 @@ def track(time_limit: float = 1.5, cost: str = "min_jerk", target_rad=_FLEX_TARG
   return _environment(task, time_limit, proprioceptive_delay_s, activation_dynamics, environment_kwargs)
 
 
-@SUITE.add("benchmarking")
+@SUITE.add()
 def flex(time_limit: float = 2.0, target_rad=_FLEX_TARGET_RAD, initial_noise_rad: float = np.deg2rad(2.0),
          proprioceptive_delay_s: float = 0.0, activation_dynamics: bool = False, random=None,
          environment_kwargs=None):
@@ -701,7 +665,7 @@ def flex(time_limit: float = 2.0, target_rad=_FLEX_TARGET_RAD, initial_noise_rad
   return _environment(task, time_limit, proprioceptive_delay_s, activation_dynamics, environment_kwargs)
 
 
-@SUITE.add("benchmarking")
+@SUITE.add("paper")
 def stabilize(time_limit: float = 2.0, perturbation_range_nm=(10.0, 30.0), perturbation_duration_s: float = 0.07,
               perturbation_onset_s=(0.3, 1.0), perturbation_direction: str = "sagittal",
               initial_noise_rad: float = np.deg2rad(1.0), proprioceptive_delay_s: float = 0.0,

@@ -1,0 +1,404 @@
+"""Tests of the dm_control environment (mjtrunk.env).
+
+The generic checks mirror the ones dm_control runs on its own suite
+(``dm_control/suite/suite_test.py``): spec conformance, reward and discount
+ranges, determinism, randomised initial states, named model elements, two or
+more cameras, no shared observation memory, no constant observation elements.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjtrunk import env
+from mjtrunk.env import trunk
+from mjtrunk.errors import InputError
+
+TASKS = env.ALL_TASKS
+SHORT = 0.2  # s: episodes for the generic checks (20 control steps)
+
+
+def _load(task, seed=0, time_limit=SHORT, **kwargs):
+  return env.load(task, task_kwargs={"random": seed, "time_limit": time_limit, **kwargs})
+
+
+def _random_policy(spec, seed):
+  rng = np.random.RandomState(seed)
+  return lambda time_step: rng.uniform(spec.minimum, spec.maximum)
+
+
+def _episodes(environment, policy, n_episodes=2):
+  for _ in range(n_episodes):
+    time_step = environment.reset()
+    yield time_step
+    while not time_step.last():
+      time_step = environment.step(policy(time_step))
+      yield time_step
+
+
+# --------------------------------------------------------------------------
+# Suite, loading and bad input.
+# --------------------------------------------------------------------------
+
+def test_suite_lists_the_three_tasks():
+  assert env.ALL_TASKS == ("track", "flex", "stabilize")
+  assert set(env.SUITE.keys()) == set(env.ALL_TASKS)
+  assert set(env.PAPER) == {"track", "stabilize"}
+
+
+@pytest.mark.parametrize("task_name, kwargs, field", [
+    ("walk", {}, "task_name"),
+    ("track", {"proprioceptive_delay_s": -0.01}, "proprioceptive_delay_s"),
+    ("track", {"cost": "min_fuss"}, "cost"),
+    ("track", {"no_such_option": 1}, "task_kwargs"),
+    ("stabilize", {"perturbation_range_nm": (30, 10)}, "perturbation_range_nm"),
+    ("stabilize", {"perturbation_direction": "up"}, "perturbation_direction"),
+    ("flex", {"target_rad": (1.0, 0.0)}, "target_rad"),
+])
+def test_bad_options_raise_one_line_input_errors(task_name, kwargs, field):
+  with pytest.raises(InputError) as info:
+    e = env.load(task_name, task_kwargs=kwargs)
+    e.reset()
+  assert field in str(info.value) and "\n" not in str(info.value)
+
+
+def test_default_physics_and_control_steps():
+  e = _load("track")
+  assert e.physics.timestep() == pytest.approx(0.001)
+  assert e.control_timestep() == pytest.approx(0.010)
+  e = env.load("track", environment_kwargs={"n_sub_steps": 1})
+  assert e.control_timestep() == pytest.approx(0.001)
+
+
+@pytest.mark.parametrize("task_name", TASKS)
+def test_action_spec_is_18_activations_in_unit_interval(task_name):
+  spec = _load(task_name).action_spec()
+  assert spec.shape == (18,)
+  np.testing.assert_array_equal(spec.minimum, np.zeros(18))
+  np.testing.assert_array_equal(spec.maximum, np.ones(18))
+
+
+# --------------------------------------------------------------------------
+# dm_control's suite checks.
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("task_name", TASKS)
+def test_timesteps_conform_to_spec_and_ranges(task_name):
+  e = _load(task_name)
+  obs_spec = e.observation_spec()
+  n_steps = 0
+  for ts in _episodes(e, _random_policy(e.action_spec(), 0)):
+    assert set(ts.observation) == set(obs_spec)
+    for name, spec in obs_spec.items():
+      arr = ts.observation[name]
+      assert arr.shape == spec.shape and arr.dtype == spec.dtype, name
+      assert np.all(np.isfinite(arr)), name
+    if ts.first():
+      assert ts.reward is None and ts.discount is None
+    else:
+      n_steps += 1
+      assert isinstance(ts.reward, float) and 0.0 <= ts.reward <= 1.0
+      assert isinstance(ts.discount, float) and 0.0 <= ts.discount <= 1.0
+  assert n_steps == 2 * round(SHORT / 0.01)
+
+
+@pytest.mark.parametrize("task_name", TASKS)
+def test_same_seed_gives_identical_episodes(task_name):
+  runs = []
+  for _ in range(2):
+    e = _load(task_name, seed=3)
+    runs.append(list(_episodes(e, _random_policy(e.action_spec(), 3))))
+  different = _load(task_name, seed=4)
+  other = list(_episodes(different, _random_policy(different.action_spec(), 3)))
+  for a, b in zip(*runs):
+    assert a.step_type == b.step_type and a.reward == b.reward and a.discount == b.discount
+    for key in a.observation:
+      np.testing.assert_array_equal(a.observation[key], b.observation[key], err_msg=key)
+  assert any(not np.array_equal(a.observation["angles"], c.observation["angles"]) for a, c in zip(runs[0], other))
+
+
+@pytest.mark.parametrize("task_name", TASKS)
+def test_initial_state_is_randomised(task_name):
+  e = _load(task_name, seed=42)
+  first = e.reset().observation
+  second = e.reset().observation
+  assert not all(np.array_equal(first[k], second[k]) for k in first)
+  # The randomisation is the documented +-noise around the start posture.
+  noise = np.deg2rad(2.0 if task_name == "flex" else 1.0)
+  assert np.all(np.abs(e.physics.trunk_angles()) <= noise + 1e-12)
+  assert np.any(np.abs(e.physics.trunk_angles()) > 0.01 * noise)
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"proprioceptive_delay_s": 0.015, "activation_dynamics": True}])
+def test_every_model_element_is_named(kwargs):
+  model = _load("stabilize", **kwargs).physics.model.ptr
+  counts = {mujoco.mjtObj.mjOBJ_BODY: model.nbody, mujoco.mjtObj.mjOBJ_JOINT: model.njnt,
+            mujoco.mjtObj.mjOBJ_GEOM: model.ngeom, mujoco.mjtObj.mjOBJ_SITE: model.nsite,
+            mujoco.mjtObj.mjOBJ_CAMERA: model.ncam, mujoco.mjtObj.mjOBJ_LIGHT: model.nlight,
+            mujoco.mjtObj.mjOBJ_MESH: model.nmesh, mujoco.mjtObj.mjOBJ_HFIELD: model.nhfield,
+            mujoco.mjtObj.mjOBJ_TEXTURE: model.ntex, mujoco.mjtObj.mjOBJ_MATERIAL: model.nmat,
+            mujoco.mjtObj.mjOBJ_EQUALITY: model.neq, mujoco.mjtObj.mjOBJ_TENDON: model.ntendon,
+            mujoco.mjtObj.mjOBJ_ACTUATOR: model.nu, mujoco.mjtObj.mjOBJ_SENSOR: model.nsensor,
+            mujoco.mjtObj.mjOBJ_NUMERIC: model.nnumeric, mujoco.mjtObj.mjOBJ_TEXT: model.ntext,
+            mujoco.mjtObj.mjOBJ_TUPLE: model.ntuple}
+  unnamed = [(obj.name, i) for obj, n in counts.items() for i in range(n)
+             if not (obj == mujoco.mjtObj.mjOBJ_BODY and i == 0) and not mujoco.mj_id2name(model, obj, i)]
+  assert not unnamed
+  assert model.nu == 18 and model.ntendon == 18
+
+
+def test_at_least_two_cameras_and_headless_rendering():
+  e = _load("track")
+  e.reset()
+  assert e.physics.model.ncam >= 2
+  images = [e.physics.render(height=96, width=128, camera_id=c) for c in ("side", "front")]
+  for image in images:
+    assert image.shape == (96, 128, 3) and image.dtype == np.uint8
+    assert image.std() > 5.0  # not a blank frame
+  assert np.abs(images[0].astype(int) - images[1].astype(int)).mean() > 1.0  # two different views
+
+
+@pytest.mark.parametrize("task_name", TASKS)
+def test_consecutive_observations_do_not_share_memory(task_name):
+  e = _load(task_name)
+  first = e.reset().observation
+  second = e.step(np.zeros(18)).observation
+  for name, array in first.items():
+    assert not np.may_share_memory(array, second[name]), name
+  # Accessors return copies too.
+  for accessor in ("trunk_angles", "angular_velocity", "muscle_lengths", "muscle_velocities", "activations",
+                   "muscle_forces", "trunk_quaternion"):
+    value = getattr(e.physics, accessor)()
+    assert not np.may_share_memory(value, e.physics.data.qpos) and not np.may_share_memory(
+        value, e.physics.data.actuator_length), accessor
+
+
+@pytest.mark.parametrize("task_name", TASKS)
+def test_no_observation_element_stays_constant(task_name):
+  e = _load(task_name, time_limit=0.5)
+  history = {name: [] for name in e.observation_spec()}
+  for ts in _episodes(e, _random_policy(e.action_spec(), 0)):
+    for name, array in ts.observation.items():
+      history[name].append(array)
+  constant = {name: np.flatnonzero(np.all(np.array(v) == v[0], axis=0)) for name, v in history.items()}
+  assert not {k: v for k, v in constant.items() if v.size}
+
+
+def test_flat_observation_has_the_documented_sizes():
+  sizes = {"track": 66, "flex": 63, "stabilize": 60}
+  for task_name, size in sizes.items():
+    e = env.load(task_name, environment_kwargs={"flat_observation": True})
+    spec = e.observation_spec()
+    assert list(spec) == ["observations"] and spec["observations"].shape == (size,)
+
+
+# --------------------------------------------------------------------------
+# Physics accessors.
+# --------------------------------------------------------------------------
+
+def _state(physics, angles, omega=(0.0, 0.0, 0.0), ctrl=0.0):
+  physics.data.qpos[:] = trunk.trunk_model.posture_to_qpos(angles)
+  physics.data.qvel[:] = omega
+  physics.data.ctrl[:] = ctrl
+  physics.forward()
+
+
+def test_accessors_read_the_state_in_si_units():
+  physics = _load("track").physics
+  angles = np.array([0.6, -0.1, 0.2])
+  _state(physics, angles, (0.3, -0.2, 0.1), ctrl=np.linspace(0, 1, 18))
+  np.testing.assert_allclose(physics.trunk_angles(), angles, atol=1e-12)
+  assert physics.flexion() == pytest.approx(0.6)
+  np.testing.assert_array_equal(physics.angular_velocity(), [0.3, -0.2, 0.1])
+  np.testing.assert_array_equal(physics.activations(), np.linspace(0, 1, 18))
+  model = trunk.trunk_model.TrunkModel(physics.model.ptr)
+  np.testing.assert_allclose(physics.muscle_lengths(), model.lengths(angles), atol=1e-12)
+  np.testing.assert_allclose(physics.muscle_velocities(), model.velocities(angles, [0.3, -0.2, 0.1]), atol=1e-12)
+  gain, bias = model.force_gain_bias(physics.muscle_lengths(), physics.muscle_velocities())
+  np.testing.assert_allclose(physics.muscle_forces(), -(gain * np.linspace(0, 1, 18) + bias), rtol=1e-10)
+  assert np.all(physics.muscle_forces() >= 0)
+  assert physics.muscle_names()[0] == "r_ra" and len(physics.muscle_names()) == 18
+
+
+def test_muscle_force_vectors_reproduce_qfrc_actuator():
+  physics = _load("track").physics
+  rng = np.random.default_rng(1)
+  for _ in range(3):
+    _state(physics, rng.uniform([-0.3, -0.3, -0.3], [1.2, 0.3, 0.3]), rng.normal(size=3), rng.random(18))
+    forces = physics.muscle_force_vectors()
+    idx = physics.index
+    d = physics.data
+    insertions = [physics.model.ptr.site(f"{name}_insertion").id for name in physics.muscle_names()]
+    moment = sum(np.cross(d.site_xpos[s] - d.xanchor[idx.joint], f) for s, f in zip(insertions, forces))
+    rot = d.xmat[idx.trunk].reshape(3, 3)
+    np.testing.assert_allclose(rot.T @ moment, d.qfrc_actuator, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(forces, axis=1), physics.muscle_forces(), rtol=1e-9)
+
+
+def test_l5s1_compression_is_body_weight_upright_at_rest_and_grows_with_muscle_pull():
+  physics = _load("track").physics
+  _state(physics, (0.0, 0.0, 0.0))
+  mass = physics.model.body_subtreemass[physics.index.trunk]
+  reaction = physics.l5s1_reaction()
+  # Upright, at rest, no activation: the joint carries the trunk weight (qacc, the
+  # falling acceleration, is zero at the unstable equilibrium).
+  assert physics.l5s1_compression() == pytest.approx(mass * 9.81, rel=1e-6)
+  np.testing.assert_allclose(reaction[:2], 0.0, atol=1e-6)
+  _state(physics, (0.0, 0.0, 0.0), ctrl=0.5)
+  pull = physics.muscle_force_vectors().sum(axis=0)
+  assert physics.l5s1_compression() > mass * 9.81 + 0.5 * abs(pull[2])
+
+
+# --------------------------------------------------------------------------
+# Options: delays, activation dynamics, perturbation, plan.
+# --------------------------------------------------------------------------
+
+def test_proprioceptive_delay_uses_native_sensor_delays_and_resets_with_the_episode():
+  delay = 0.015
+  e = env.load("stabilize", task_kwargs={"random": 0, "proprioceptive_delay_s": delay, "time_limit": 0.1},
+               environment_kwargs={"n_sub_steps": 1})
+  model = e.physics.model.ptr
+  assert model.nsensor == 38 and np.all(model.sensor_delay == delay)  # every proprioceptive sensor
+  assert np.all(model.sensor_history[:, 0] >= round(delay / model.opt.timestep) + 1)
+  assert e.physics.proprioceptive_delay_s() == pytest.approx(delay)
+  lag = round(delay / e.physics.timestep())
+  for episode in range(2):
+    ts = e.reset()
+    # The delay buffer starts filled with this episode's initial readings.
+    np.testing.assert_allclose(ts.observation["angles"], e.physics.trunk_angles(), atol=1e-12)
+    np.testing.assert_allclose(ts.observation["muscle_lengths"], e.physics.muscle_lengths(), atol=1e-12)
+    true_angles, true_lengths, sensed_angles, sensed_lengths = [], [], [], []
+    action = np.full(18, 0.3 if episode else 0.1)
+    while not ts.last():
+      ts = e.step(action)
+      true_angles.append(e.physics.trunk_angles())
+      true_lengths.append(e.physics.muscle_lengths())
+      sensed_angles.append(ts.observation["angles"])
+      sensed_lengths.append(ts.observation["muscle_lengths"])
+    true_angles, sensed_angles = np.array(true_angles), np.array(sensed_angles)
+    np.testing.assert_allclose(sensed_angles[lag:], true_angles[:-lag], atol=1e-12)
+    np.testing.assert_allclose(np.array(sensed_lengths)[lag:], np.array(true_lengths)[:-lag], atol=1e-12)
+    assert np.abs(true_angles[-1] - true_angles[0]).max() > 1e-4  # the trunk did move
+
+
+def test_activation_dynamics_option_filters_the_command():
+  e = _load("flex", activation_dynamics=True)
+  assert e.physics.model.na == 18
+  e.reset()
+  np.testing.assert_array_equal(e.physics.activations(), np.zeros(18))
+  act = e.step(np.ones(18)).observation["activations"]
+  # First-order rise with a 10 ms activation time constant (scaled by MuJoCo's
+  # 0.5 + 1.5 act factor): after 10 ms well above 0, still below 1.
+  assert np.all(act > 0.3) and np.all(act < 0.99)
+  direct = _load("flex")
+  direct.reset()
+  np.testing.assert_array_equal(direct.step(np.ones(18)).observation["activations"], np.ones(18))
+
+
+def test_perturbation_pulse_is_drawn_from_the_seeded_range_and_applied_on_time():
+  e = env.load("stabilize", task_kwargs={"random": 7, "perturbation_range_nm": (20, 25),
+                                         "perturbation_onset_s": (0.1, 0.3), "time_limit": 0.5})
+  draws = []
+  for _ in range(4):
+    e.reset()
+    task = e.task
+    magnitude = np.linalg.norm(task.perturbation_moment_nm)
+    assert 20 <= magnitude <= 25 and 0.1 <= task.perturbation_onset_s <= 0.3
+    assert task.perturbation_moment_nm[0] == 0 and task.perturbation_moment_nm[2] == 0  # sagittal
+    draws.append((task.perturbation_onset_s, task.perturbation_moment_nm[1]))
+    applied = []
+    for _ in range(50):
+      t = e.physics.time()
+      e.step(np.full(18, 0.1))
+      applied.append((t, e.physics.data.xfrc_applied[e.physics.index.trunk, 3:6].copy()))
+    on = [t for t, m in applied if np.any(m != 0)]
+    assert on and min(on) >= task.perturbation_onset_s - 0.01 - 1e-9
+    assert max(on) <= task.perturbation_onset_s + task.perturbation_duration_s + 1e-9
+    assert len(on) == pytest.approx(7, abs=1)  # 70 ms of 10 ms control steps
+    np.testing.assert_array_equal([m for t, m in applied if np.any(m != 0)][0], task.perturbation_moment_nm)
+  assert len(set(draws)) == 4
+  horizontal = env.load("stabilize", task_kwargs={"random": 7, "perturbation_direction": "horizontal"})
+  horizontal.reset()
+  assert np.all(horizontal.task.perturbation_moment_nm[:2] != 0)
+
+
+def test_perturbation_moves_the_trunk():
+  finals = []
+  for moment in ((0.0, 0.0), (30.0, 30.0)):
+    e = env.load("stabilize", task_kwargs={"random": 1, "perturbation_range_nm": moment,
+                                           "perturbation_onset_s": (0.05, 0.05), "initial_noise_rad": 0.0,
+                                           "time_limit": 0.15})
+    ts = e.reset()
+    while not ts.last():
+      ts = e.step(np.full(18, 0.1))
+    finals.append(e.physics.trunk_angles()[0])
+  # A 30 N m pulse for 70 ms gives ~2.1 N m s of angular impulse: > 0.1 rad/s on 6.8 kg m^2.
+  assert abs(finals[1] - finals[0]) > 0.003
+
+
+def test_track_plan_is_the_min_jerk_flexion():
+  e = _load("track")
+  e.reset()
+  plan = e.task.plan
+  target = np.pi / 3
+  assert plan.angles(0.0)[0] == pytest.approx(0.0)
+  assert plan.angles(0.5)[0] == pytest.approx(target / 2, abs=1e-9)
+  assert plan.angles(1.0)[0] == pytest.approx(target)
+  assert plan.angles(1.4)[0] == pytest.approx(target)  # hold
+  # The optimizer's min-jerk optimum is the quintic (c = 0) to its tolerance.
+  assert plan.rates(0.5)[0] == pytest.approx(1.875 * target, rel=1e-4)  # min-jerk peak velocity
+  tau = np.linspace(0, 1, 11)
+  np.testing.assert_allclose([plan.angles(t)[0] for t in tau], target * (10 * tau**3 - 15 * tau**4 + 6 * tau**5),
+                             atol=1e-4)
+  np.testing.assert_allclose(plan.angles(0.5)[1:], 0.0)
+  # The observation carries the planned state relative to the sensed one.
+  ts = e.step(np.zeros(18))
+  np.testing.assert_allclose(ts.observation["angles"] + ts.observation["plan_offset"],
+                             plan.angles(e.physics.time()), atol=1e-12)
+
+
+def test_rewards_are_one_on_target_at_rest_without_effort_and_fall_with_error_and_effort():
+  e = _load("flex")
+  e.reset()
+  _state(e.physics, (np.pi / 3, 0.0, 0.0))
+  assert e.task.get_reward(e.physics) == pytest.approx(1.0)
+  e.physics.data.ctrl[:] = 1.0
+  assert e.task.get_reward(e.physics) == pytest.approx(0.8)
+  _state(e.physics, (np.pi / 3 - 0.5, 0.0, 0.0))
+  assert e.task.get_reward(e.physics) < 0.2
+  s = _load("stabilize")
+  s.reset()
+  _state(s.physics, (0.0, 0.0, 0.0))
+  assert s.task.get_reward(s.physics) == pytest.approx(1.0)
+  _state(s.physics, (0.0, 0.0, np.deg2rad(22)))
+  # tolerance's value_at_margin (0.1) at bound (2 deg) + margin (20 deg).
+  assert s.task.get_reward(s.physics) == pytest.approx(0.1, abs=1e-6)
+
+
+# --------------------------------------------------------------------------
+# Gymnasium through Shimmy (optional extra `gym`).
+# --------------------------------------------------------------------------
+
+def test_gymnasium_through_shimmy():
+  shimmy = pytest.importorskip("shimmy")
+  gym_env = shimmy.DmControlCompatibilityV0(
+      env.load("stabilize", task_kwargs={"time_limit": 0.05}), render_mode="rgb_array",
+      render_kwargs={"height": 64, "width": 64, "camera_id": "side"})
+  assert gym_env.action_space.shape == (18,)
+  np.testing.assert_array_equal(gym_env.action_space.low, np.zeros(18))
+  obs1, _ = gym_env.reset(seed=5)
+  obs2, _ = gym_env.reset(seed=5)
+  for key in obs1:
+    np.testing.assert_array_equal(obs1[key], obs2[key])
+    assert gym_env.observation_space[key].shape == obs1[key].shape
+  truncated = terminated = False
+  n = 0
+  while not (truncated or terminated):
+    _, reward, terminated, truncated, _ = gym_env.step(np.full(18, 0.1, dtype=np.float64))
+    assert 0.0 <= reward <= 1.0
+    n += 1
+  assert n == 5
+  assert gym_env.render().shape == (64, 64, 3)
+  gym_env.close()
