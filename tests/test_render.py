@@ -1,0 +1,255 @@
+"""Headless video: decoding, frame content (muscle colours, ghost, arrow), options and errors."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+import subprocess
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from mjtrunk import render
+from mjtrunk.errors import InputError
+from mjtrunk.model import cardan_to_ball
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+SIZE = (320, 240)
+
+
+@pytest.fixture(scope="module")
+def side():
+  with render.TrunkRenderer(SIZE, "side") as r:
+    yield r
+
+
+def _upright():
+  return cardan_to_ball(np.zeros(3))[0]
+
+
+def _project(renderer, points, camera="side"):
+  """Pixel (column, row) of world points in the 3D picture of ``renderer`` (pinhole camera)."""
+  import mujoco
+  m, d = renderer.model, renderer._data
+  cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+  rot = d.cam_xmat[cam].reshape(3, 3)
+  p = (np.asarray(points) - d.cam_xpos[cam]) @ rot  # camera frame: x right, y up, -z forward
+  f = 0.5 * renderer.scene_height / math.tan(math.radians(m.cam_fovy[cam]) / 2)
+  u = 0.5 * renderer.panel_width + f * p[:, 0] / -p[:, 2]
+  v = 0.5 * renderer.scene_height - f * p[:, 1] / -p[:, 2]
+  return np.stack([u, v], 1)
+
+
+# --------------------------------------------------------------------------
+# The video file.
+# --------------------------------------------------------------------------
+
+def test_one_second_video_without_display_decodes_to_30_frames(tmp_path):
+  """1 s at 30 fps, DISPLAY and MUJOCO_GL unset (so mjtrunk's EGL default is used), through the CLI."""
+  out = tmp_path / "movement.mp4"
+  env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "MUJOCO_GL", "PYOPENGL_PLATFORM")}
+  proc = subprocess.run([sys.executable, "-m", "mjtrunk", "render", "--out", str(out), "--fps", "30",
+                         "--size", f"{SIZE[0]}x{SIZE[1]}", "--json"], env=env, cwd=REPO,
+                        capture_output=True, text=True, timeout=240)
+  assert proc.returncode == 0, proc.stderr
+  summary = json.loads(proc.stdout)
+  assert summary["mujoco_gl"] == "egl"
+  assert summary["frames"] == 30
+  assert not list(tmp_path.glob(".*"))  # no temporary file left behind
+  video = render.read_video(out)
+  assert video.shape == (30, SIZE[1], SIZE[0], 3)
+  diffs = np.abs(np.diff(video.astype(np.int16), axis=0)).mean(axis=(1, 2, 3))
+  assert np.all(diffs > 0.05), diffs
+  # The body moves: the 3D picture (above the caption) of the last frame differs from the first.
+  scene_h = SIZE[1] - render.caption_height(SIZE[1])
+  picture_change = np.abs(video[-1, :scene_h].astype(np.int16) - video[0, :scene_h]).max(axis=2)
+  assert (picture_change > 40).sum() > 500
+
+
+def test_mediapy_reads_the_video_or_fails_only_on_the_removed_vsync_option(tmp_path):
+  """mediapy.read_video works with an FFmpeg that still has -vsync; FFmpeg 9 removed it (mediapy PR 88)."""
+  import mediapy
+  inp = render.min_jerk_flexion(duration_s=0.2)
+  out = render.render_video(inp, tmp_path / "short.mp4", fps=30, size=(160, 120))
+  render.ensure_ffmpeg()
+  try:
+    video = mediapy.read_video(str(out))
+  except RuntimeError as e:
+    assert "vsync" in str(e)
+    video = render.read_video(out)
+  assert video.shape == (6, 120, 160, 3)
+
+
+def test_frame_times_and_nearest_samples():
+  inp = render.min_jerk_flexion(duration_s=1.0, dt_s=0.001)
+  t = render.frame_times(inp, 30)
+  assert t.size == 30 and t[0] == 0 and t[-1] == pytest.approx(29 / 30)
+  assert render.frame_times(inp, 24).size == 24
+  idx = render._nearest(inp.times_s, np.array([0.0, 0.0334, 0.9999, 5.0]))
+  np.testing.assert_array_equal(idx, [0, 33, 1000, 1000])
+
+
+# --------------------------------------------------------------------------
+# What a frame shows.
+# --------------------------------------------------------------------------
+
+def test_muscle_pixels_change_colour_with_activation(side):
+  name = "r_eo2"  # right external oblique: on the side facing the side camera
+  i = side.model.actuator(name).id
+  act = np.zeros(side.n_muscles)
+  rest = side.frame(_upright(), activations=act)
+  act[i] = 1.0
+  full = side.frame(_upright(), activations=act)
+  act[i] = 0.5
+  half = side.frame(_upright(), activations=act)
+  changed = np.abs(full.astype(np.int16) - rest).max(axis=2) > 30
+  rows, cols = np.nonzero(changed)
+  assert rows.size >= 15, rows.size
+  # All changed pixels lie on the muscle's path (its projected bounding box, padded 6 px).
+  d, m = side._data, side.model
+  tendon = m.actuator_trnid[i, 0]
+  adr, num = d.ten_wrapadr[tendon], d.ten_wrapnum[tendon]
+  uv = _project(side, d.wrap_xpos.reshape(-1, 3)[adr:adr + num])
+  assert cols.min() >= uv[:, 0].min() - 6 and cols.max() <= uv[:, 0].max() + 6
+  assert rows.min() >= uv[:, 1].min() - 6 and rows.max() <= uv[:, 1].max() + 6
+  # The colour moves along the colormap: towards its yellow end at 1, in between at 0.5.
+  top = np.asarray(render.activation_rgba(1.0)[:3]) * 255
+  dist = [np.linalg.norm(img[changed].astype(float).mean(0) - top) for img in (rest, half, full)]
+  assert dist[0] > dist[1] > dist[2], dist
+  # Nothing outside the muscle's box changes at all (beyond encoding-free rounding: none here).
+  box = np.zeros(changed.shape, bool)
+  (c0, r0), (c1, r1) = uv.min(0).astype(int) - 6, uv.max(0).astype(int) + 7
+  box[max(0, r0):r1, max(0, c0):c1] = True
+  assert np.abs(full.astype(np.int16) - rest)[~box].max() <= 2
+
+
+def test_activation_colormap_is_plasma_and_clipped():
+  from matplotlib import colormaps
+  np.testing.assert_allclose(render.activation_rgba([0.0, 0.5, 1.0]), colormaps["plasma"]([0.0, 0.5, 1.0]),
+                             atol=1e-6)
+  np.testing.assert_allclose(render.activation_rgba([-1.0, 2.0]), colormaps["plasma"]([0.0, 1.0]), atol=1e-6)
+
+
+def test_ghost_shows_the_planned_posture_anterior_of_the_body(side):
+  upright = _upright()
+  plain = side.frame(upright)
+  ghost = side.frame(upright, planned_qpos=cardan_to_ball(np.array([math.radians(45), 0, 0]))[0])
+  changed = np.abs(ghost.astype(np.int16) - plain).max(axis=2) > 20
+  assert changed.sum() > 500
+  # The flexed ghost lies anterior (+x, to the right in the side view) of the joint, and is cyan-tinted.
+  joint_u = _project(side, np.zeros((1, 3)))[0, 0]
+  cols = np.nonzero(changed)[1]
+  assert np.median(cols) > joint_u + 10
+  mean = ghost[changed].astype(float).mean(0)
+  assert mean[2] > mean[0] and mean[1] > mean[0]
+
+
+def test_perturbation_arrow_is_drawn_only_while_the_moment_acts(side):
+  def red(img):
+    img = img[:side.scene_height].astype(int)
+    return ((img[..., 0] > 150) & (img[..., 1] < 90) & (img[..., 2] < 90)).sum()
+  upright = _upright()
+  none = side.frame(upright)
+  zero = side.frame(upright, perturbation_nm=np.zeros(3))
+  push = side.frame(upright, perturbation_nm=np.array([0.0, 60.0, 0.0]))
+  assert np.array_equal(none, zero)
+  assert red(push) > red(none) + 30
+  # A flexion moment pushes the back forwards: the arrow is posterior of the trunk axis (left in the side view).
+  changed = np.abs(push.astype(np.int16) - none).max(axis=2) > 30
+  cols = np.nonzero(changed[:side.scene_height])[1]
+  assert np.median(cols) < _project(side, np.zeros((1, 3)))[0, 0]
+
+
+def test_both_cameras_side_by_side_and_caption_strip(tmp_path):
+  with render.TrunkRenderer((320, 180), "both") as r:
+    img = r.frame(_upright(), caption=[[("t = 0.000 s", (255, 255, 255))]])
+    assert img.shape == (180, 320, 3) and r.panel_width == 160
+    left, right = img[:r.scene_height, :160], img[:r.scene_height, 160:]
+    assert np.abs(left.astype(int) - right).mean() > 1  # two different views
+    strip = img[r.scene_height:]
+    assert strip.shape[0] == render.caption_height(180) and (strip > 200).any()  # white caption text
+
+
+def test_stills_strip_png(tmp_path):
+  from PIL import Image
+  inp = render.min_jerk_flexion(duration_s=1.0)
+  n = inp.n_samples
+  pert = np.zeros((n, 3))
+  pert[(inp.times_s >= 0.15) & (inp.times_s < 0.22), 1] = 30.0
+  inp = render.RenderInput(inp.times_s, inp.qpos, perturbation_nm=pert, case="Case 4", gain=150, delay_s=0.015)
+  np.testing.assert_allclose(render.still_times(inp, 3), [0.05, 0.38, 0.71], atol=1e-9)  # last active sample 0.21 s + 0.5 s
+  out = render.render_stills(inp, tmp_path / "stills.png", n=3, size=(160, 120))
+  image = np.asarray(Image.open(out))
+  assert image.shape == (120, 480, 3)
+  assert not np.array_equal(image[:, :160], image[:, 160:320])
+
+
+# --------------------------------------------------------------------------
+# Inputs and errors.
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("size, camera, match", [
+    ((321, 240), "side", "even"),
+    ((320, 241), "side", "even"),
+    ((100, 80), "side", "at least"),
+    ((2000, 1000), "side", "offscreen buffer"),
+    ((4000, 1200), "both", "offscreen buffer"),
+    ((320, 240), "top", "camera"),
+])
+def test_bad_options_raise_input_error(size, camera, match):
+  with pytest.raises(InputError, match=match):
+    render.TrunkRenderer(size, camera)
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--size", "641x480"], "size"),
+    (["--size", "640by480"], "size"),
+    (["--camera", "top"], "camera"),
+    (["--size", "4000x3000"], "offscreen buffer"),
+    (["--fps", "0"], "fps"),
+    (["--gain", "-1"], "reflex.gain"),
+])
+def test_cli_bad_options_exit_2_with_one_line(argv, match, tmp_path, capsys):
+  from mjtrunk.cli import main
+  out = tmp_path / "x.mp4"
+  assert main(["render", "--out", str(out), *argv]) == 2
+  err = capsys.readouterr().err.strip()
+  assert len(err.splitlines()) == 1 and match in err and "Traceback" not in err
+  assert not out.exists()
+
+
+def test_render_input_validation():
+  t = np.linspace(0, 1, 11)
+  q = np.tile(_upright(), (11, 1))
+  with pytest.raises(InputError, match="qpos"):
+    render.RenderInput(t, q[:, :3])
+  with pytest.raises(InputError, match="times_s"):
+    render.RenderInput(t[::-1], q)
+  with pytest.raises(InputError, match="activations"):
+    render.RenderInput(t, q, activations=np.zeros((10, 18)))
+  with pytest.raises(InputError, match="perturbation_nm"):
+    render.RenderInput(t, q, perturbation_nm=np.full((11, 3), np.nan))
+
+
+def test_failed_render_leaves_no_file(tmp_path, side):
+  inp = render.RenderInput(np.linspace(0, 1, 11), np.tile(_upright(), (11, 1)), activations=np.zeros((11, 17)))
+  with pytest.raises(InputError, match="17"):
+    render.render_video(inp, tmp_path / "bad.mp4", renderer=side)
+  assert list(tmp_path.iterdir()) == []
+
+
+def test_from_simulation_reads_a_result_by_field_names():
+  n = 5
+  result = types.SimpleNamespace(
+      times_s=np.linspace(0, 0.4, n), qpos=np.tile(_upright(), (n, 1)),
+      trajectory=types.SimpleNamespace(qpos=np.tile(_upright(), (n, 1))),
+      feedforward=np.full((n, 18), 0.1), feedback=np.full((n, 18), 0.05),
+      perturbation_nm=np.zeros((n, 3)), compression_n=np.full(n, 900.0),
+      config=types.SimpleNamespace(gain=150.0, delay_s=0.015, case="Case 4"))
+  inp = render.from_simulation(result)
+  np.testing.assert_allclose(inp.activations, 0.15)
+  assert inp.planned_qpos.shape == (n, 4) and inp.gain == 150 and inp.delay_s == 0.015 and inp.case == "Case 4"
