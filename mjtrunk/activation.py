@@ -43,11 +43,14 @@ Infeasible frames are never clipped silently: they are listed in
     ``a <= 1``; activations maximise ``lambda_min`` (exact SDP) among those that
     deliver the torque; the deficit is ``eps - max lambda_min`` (N m/rad).
 With ``reserve_torques=True`` the QP gets three penalised reserve torques
-(weight ``RESERVE_WEIGHT`` per (N m)^2) and, with stability, one penalised
-reserve stiffness ``s >= 0`` that adds ``s I`` to ``H`` (weight per
-(N m/rad)^2); frames where a reserve exceeds ``RESERVE_REPORT_TOL`` are listed
-as infeasible with the reserve as deficit, and ``settings['reserve_torques']``
-says so.
+(weight ``RESERVE_TORQUE_WEIGHT`` per (N m)^2) and, with stability, one penalised
+reserve stiffness ``s >= 0`` that adds ``s I`` to ``H`` (weight
+``RESERVE_STIFFNESS_WEIGHT`` per (N m/rad)^2). Decision: reserves are two-phase:
+a frame is first solved with muscles only, and only if that is infeasible is
+it re-solved with the reserve (torque first, then stiffness), so feasible
+frames are exactly those of a run without reserves. Frames that used a reserve
+are listed as infeasible (one entry per kind) with the reserve as deficit, and
+``settings['reserve_torques']`` says so.
 """
 
 from __future__ import annotations
@@ -73,10 +76,10 @@ DEFAULT_CUT_TOLERANCE_NM_RAD = 0.1
 DEFAULT_MAX_CUTS = 30
 MAX_SEED_CUTS = 4
 """Cuts carried to the next frame: the previous frame's binding cuts (slack <= tol), at most this many."""
-RESERVE_WEIGHT = 1e6
-"""Penalty per (N m)^2 of reserve torque and per (N m/rad)^2 of reserve stiffness (activation costs <= 18)."""
-RESERVE_REPORT_TOL = 1e-4
-"""Reserve torque (N m) or stiffness (N m/rad) above which a frame counts as infeasible."""
+RESERVE_TORQUE_WEIGHT = 1e6
+"""Penalty per (N m)^2 of reserve torque (activation costs <= 18; 1e10 made DAQP fail)."""
+RESERVE_STIFFNESS_WEIGHT = 1e6
+"""Penalty per (N m/rad)^2 of reserve stiffness."""
 _INF = 1e30
 
 
@@ -218,7 +221,7 @@ class _QP:
     self.solver = solver
     self.fast = fast_path and solver == "daqp"
     self.options = dict(solver_options or {})
-    w = np.r_[np.ones(self.nm), np.full(self.nr + self.ns, RESERVE_WEIGHT)]
+    w = np.r_[np.ones(self.nm), np.full(self.nr, RESERVE_TORQUE_WEIGHT), np.full(self.ns, RESERVE_STIFFNESS_WEIGHT)]
     self.p_diag = w
     self.p = np.diag(w)
     self.f = np.zeros(self.nx)
@@ -399,7 +402,14 @@ def static_optimization(model: TrunkModel, trajectory, *, stability_constraint: 
     torques = torques - np.asarray(external_torques_nm, dtype=float).reshape(n, 3)
   if not np.all(np.isfinite(torques)):
     raise InputError("trajectory.torques_nm: must be finite")
-  qp = _QP(nm, solver, fast_path, reserve_torques, stability_constraint, solver_options)
+  engines: dict[tuple[bool, bool], _QP] = {}
+
+  def engine(torque_reserve: bool, stiffness_reserve: bool) -> _QP:
+    key = (torque_reserve, stiffness_reserve)
+    if key not in engines:
+      engines[key] = _QP(nm, solver, fast_path, torque_reserve, stiffness_reserve, solver_options)
+    return engines[key]
+
   eps_cut = epsilon_nm_rad + cut_tolerance_nm_rad
 
   act = np.zeros((n, nm))
@@ -424,20 +434,31 @@ def static_optimization(model: TrunkModel, trajectory, *, stability_constraint: 
     t1 = time.perf_counter()
     terms = fp.terms
     kind = None
+    # Phase 1: muscles only. Reserves enter only where the muscles cannot do it
+    # (two-phase, so feasible frames are untouched by the reserve penalty).
+    use_rho = False
+    qp = engine(False, False)
     x = qp.solve(fp, [])
+    if x is None and reserve_torques:
+      use_rho = True
+      qp = engine(True, False)
+      x = qp.solve(fp, [])
     if x is None:
       kind = "torque"
     elif stability_constraint:
       a = x[:nm]
-      shift = x[-1] if qp.ns else 0.0
       lams, vecs = np.linalg.eigh(terms.hessian(a))
-      if lams[0] + shift < epsilon_nm_rad:
+      if lams[0] < epsilon_nm_rad:
         active[k] = True
         dirs = list(seeds) if seed_cuts else []
-        dirs += [vecs[:, j] for j in range(3) if lams[j] + shift < epsilon_nm_rad]
+        dirs += [vecs[:, j] for j in range(3) if lams[j] < epsilon_nm_rad]
         cuts = [_cut(terms, d, eps_cut) for d in dirs]
+        shift = 0.0
         while True:
           x = qp.solve(fp, cuts)
+          if x is None and reserve_torques and not qp.ns:
+            qp = engine(use_rho, True)
+            x = qp.solve(fp, cuts)
           if x is None:
             kind = "stability"
             break
@@ -486,9 +507,9 @@ def static_optimization(model: TrunkModel, trajectory, *, stability_constraint: 
       if qp.ns:
         s_res[k] = x[-1]
       r_norm = float(np.linalg.norm(rho[k]))
-      if r_norm > RESERVE_REPORT_TOL:
+      if qp.nr:
         infeasible.append(InfeasibleFrame(k, float(times[k]), "torque", r_norm, tuple(float(v) for v in rho[k])))
-      elif s_res[k] > RESERVE_REPORT_TOL:
+      if qp.ns:
         infeasible.append(InfeasibleFrame(k, float(times[k]), "stability", float(s_res[k])))
     act[k] = a
     forces[k] = fp.gain * a + fp.bias
@@ -502,7 +523,7 @@ def static_optimization(model: TrunkModel, trajectory, *, stability_constraint: 
 
   settings = {"q": float(q), "stability": bool(stability_constraint), "epsilon_nm_rad": float(epsilon_nm_rad),
               "cut_tolerance_nm_rad": float(cut_tolerance_nm_rad), "max_cuts": int(max_cuts), "solver": solver,
-              "fast_path": bool(qp.fast), "stiffness_model": stiffness_model,
+              "fast_path": bool(fast_path and solver == "daqp"), "stiffness_model": stiffness_model,
               "reserve_torques": bool(reserve_torques), "seed_cuts": bool(seed_cuts),
               "loads": [dataclasses.asdict(ld) for ld in loads]}
   return ActivationResult(times, model.muscle_names, act, forces, -forces, resid, lam_min, k_flex, k_req, n_cuts,
