@@ -257,17 +257,18 @@ def test_l5s1_compression_is_body_weight_upright_at_rest_and_grows_with_muscle_p
 
 def test_proprioceptive_delay_uses_native_sensor_delays_and_resets_with_the_episode():
   delay = 0.015
-  e = env.load("stabilize", task_kwargs={"random": 0, "proprioceptive_delay_s": delay, "time_limit": 0.1},
+  e = env.load("stabilize", task_kwargs={"random": 0, "proprioceptive_delay_s": delay, "time_limit": 1.5},
                environment_kwargs={"n_sub_steps": 1})
   model = e.physics.model.ptr
-  assert model.nsensor == 38 and np.all(model.sensor_delay == delay)  # every proprioceptive sensor
-  assert np.all(model.sensor_history[:, 0] >= round(delay / model.opt.timestep) + 1)
+  lag = round(delay / model.opt.timestep)
+  assert model.nsensor == 38 and np.all(model.sensor_history[:, 0] == lag)  # every proprioceptive sensor
+  assert np.all(model.sensor_delay > 0)
   assert e.physics.proprioceptive_delay_s() == pytest.approx(delay)
-  lag = round(delay / e.physics.timestep())
   for episode in range(2):
     ts = e.reset()
     # The delay buffer starts filled with this episode's initial readings.
-    np.testing.assert_allclose(ts.observation["angles"], e.physics.trunk_angles(), atol=1e-12)
+    initial_angles = e.physics.trunk_angles()
+    np.testing.assert_allclose(ts.observation["angles"], initial_angles, atol=1e-12)
     np.testing.assert_allclose(ts.observation["muscle_lengths"], e.physics.muscle_lengths(), atol=1e-12)
     true_angles, true_lengths, sensed_angles, sensed_lengths = [], [], [], []
     action = np.full(18, 0.3 if episode else 0.1)
@@ -278,9 +279,19 @@ def test_proprioceptive_delay_uses_native_sensor_delays_and_resets_with_the_epis
       sensed_angles.append(ts.observation["angles"])
       sensed_lengths.append(ts.observation["muscle_lengths"])
     true_angles, sensed_angles = np.array(true_angles), np.array(sensed_angles)
-    np.testing.assert_allclose(sensed_angles[lag:], true_angles[:-lag], atol=1e-12)
-    np.testing.assert_allclose(np.array(sensed_lengths)[lag:], np.array(true_lengths)[:-lag], atol=1e-12)
+    # Exactly `lag` physics steps late at every one of the 1500 steps (the
+    # half-step rule; `delay = n dt` would slip by a step after ~1 s, an error
+    # of ~1e-5 rad, far above the 1e-13 allowed for the sensor's rounding).
+    np.testing.assert_allclose(sensed_angles[lag:], true_angles[:-lag], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(np.array(sensed_lengths)[lag:], np.array(true_lengths)[:-lag], rtol=0, atol=1e-13)
+    # Before that, the reading is the initial state the buffer was filled with.
+    np.testing.assert_allclose(sensed_angles[:lag], np.repeat(initial_angles[None], lag, 0), rtol=0, atol=1e-13)
     assert np.abs(true_angles[-1] - true_angles[0]).max() > 1e-4  # the trunk did move
+
+
+def test_delay_must_be_a_whole_number_of_physics_steps():
+  with pytest.raises(InputError, match="proprioceptive_delay_s"):
+    env.load("flex", task_kwargs={"proprioceptive_delay_s": 0.0155})
 
 
 def test_activation_dynamics_option_filters_the_command():

@@ -134,14 +134,19 @@ _PROPRIOCEPTIVE_SENSORS = ("l5s1_quat", "l5s1_angvel")  # plus <muscle>_length /
 # Model.
 # --------------------------------------------------------------------------
 
-def _check_delay(delay_s) -> float:
+def _delay_steps(delay_s, timestep_s: float) -> int:
+  """The proprioceptive delay as a whole number of physics steps (InputError otherwise)."""
   try:
     delay_s = float(delay_s)
   except (TypeError, ValueError):
     raise InputError(f"proprioceptive_delay_s: expected a number of seconds >= 0, got {delay_s!r}") from None
   if not np.isfinite(delay_s) or delay_s < 0:
     raise InputError(f"proprioceptive_delay_s: expected a number of seconds >= 0, got {delay_s!r}")
-  return delay_s
+  n = round(delay_s / timestep_s)
+  if abs(n * timestep_s - delay_s) > 1e-6 * timestep_s:
+    raise InputError(f"proprioceptive_delay_s: expected a whole number of physics steps of {timestep_s} s, "
+                     f"got {delay_s!r}")
+  return int(n)
 
 
 def make_spec(proprioceptive_delay_s: float = 0.0, activation_dynamics: bool = False) -> mujoco.MjSpec:
@@ -149,21 +154,29 @@ def make_spec(proprioceptive_delay_s: float = 0.0, activation_dynamics: bool = F
 
   Args:
     proprioceptive_delay_s: delay of every proprioceptive sensor (trunk
-      orientation and angular velocity, muscle lengths and velocities), s.
+      orientation and angular velocity, muscle lengths and velocities), s; a
+      whole number ``n`` of physics steps.
     activation_dynamics: first-order muscle activation dynamics.
 
   Returns:
-    An editable ``MjSpec``; every proprioceptive sensor has ``delay`` set and
-    ``nsample`` large enough to hold it (``ceil(delay / timestep) + 2``).
+    An editable ``MjSpec``. For ``n > 0`` every proprioceptive sensor gets
+    ``nsample = n``, zero-order hold and ``delay = (n - 1/2) dt``.
+    Decision (measured, the same rule as :mod:`mjtrunk.spindle`): with
+    ``delay = n dt`` exactly, the floating-point accumulation of
+    ``mjData.time`` makes the zero-order-hold read-out one step late after
+    about 1 s (15 ms delay, 1 ms step: 2993 of 6000 steps late); with the
+    half-step offset every step reads the sample taken exactly ``n`` steps
+    earlier.
   """
-  delay_s = _check_delay(proprioceptive_delay_s)
   spec = trunk_model.load_spec(scene=True, activation_dynamics=bool(activation_dynamics))
-  if delay_s > 0:
-    nsample = int(np.ceil(delay_s / spec.option.timestep - 1e-9)) + 2
+  dt = spec.option.timestep
+  n = _delay_steps(proprioceptive_delay_s, dt)
+  if n > 0:
     for sensor in spec.sensors:
       if sensor.name in _PROPRIOCEPTIVE_SENSORS or sensor.name.endswith(("_length", "_velocity")):
-        sensor.delay = delay_s
-        sensor.nsample = nsample
+        sensor.nsample = n
+        sensor.interp = 0  # zero-order hold
+        sensor.delay = (n - 0.5) * dt
   return spec
 
 
@@ -338,8 +351,8 @@ class Physics(dm_mujoco.Physics):
 
   # -- sensed (proprioceptive, possibly delayed) state ----------------------
   def proprioceptive_delay_s(self) -> float:
-    """Delay of the proprioceptive sensors, s."""
-    return float(self.model.sensor_delay[self.index.quat_sensor])
+    """Delay of the proprioceptive sensors, s (``nsample`` physics steps; 0 without delay)."""
+    return float(self.model.sensor_history[self.index.quat_sensor, 0] * self.timestep())
 
   def sensed_angles(self) -> np.ndarray:
     """Cardan angles from the (delayed) orientation sensor, rad, shape (3,)."""
