@@ -329,7 +329,7 @@ def _desired_kinematics(model, qpos, qvel) -> tuple[np.ndarray, np.ndarray]:
   return lengths, velocities
 
 
-def simulate(plan: Plan, *, reflex: bool = True, gain: float = 150.0, delay_s: float = 0.015,
+def simulate(plan: Plan, *, reflex: bool = True, gain: float | None = None, delay_s: float = 0.015,
              perturbations: Sequence[Perturbation] = (), timestep_s: float = 0.001,
              duration_s: float | None = None, activation_dynamics: bool = False,
              integrator: str = "implicitfast", params: spindle.SpindleParams | None = None,
@@ -339,7 +339,7 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float = 150.0, delay_s: f
   Args:
     plan: trajectory and feed-forward activations.
     reflex: spindle feedback on/off.
-    gain: spindle gain ``G_s`` (paper's scale).
+    gain: spindle gain ``G_s`` (paper's scale); default ``params.gain`` (150).
     delay_s: sensing-to-activation delay, s (a whole number of steps; 0 = same step).
     perturbations: external moments (see :class:`Perturbation`).
     timestep_s: physics step, s.
@@ -347,7 +347,7 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float = 150.0, delay_s: f
       plan the last feed-forward and the final posture are held).
     activation_dynamics: first-order muscle activation dynamics.
     integrator: ``implicitfast`` (the model's), ``implicit`` or ``euler``.
-    params: reflex constants (default the calibrated ones with ``gain``).
+    params: reflex constants (default the calibrated ones); ``gain`` overrides its gain.
     compute_loads: compute the L5/S1 reaction per step (post-processing).
     compute_stability: compute lambda_min of the joint Hessian per step.
 
@@ -357,12 +357,11 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float = 150.0, delay_s: f
   """
   wall0 = _time.perf_counter()
   traj = plan.trajectory
-  if params is None:
-    params = spindle.SpindleParams(gain=float(gain)) if np.isfinite(gain) and gain >= 0 else None
-    if params is None:
-      raise InputError(f"gain: expected a spindle gain >= 0, got {gain!r}")
-  elif gain != params.gain and gain != 150.0:
-    raise InputError("gain: give the gain either as gain= or inside params=, not both")
+  if gain is not None and not (np.isfinite(gain) and gain >= 0):
+    raise InputError(f"gain: expected a spindle gain >= 0, got {gain!r}")
+  params = params or spindle.SpindleParams()
+  if gain is not None:
+    params = dataclasses.replace(params, gain=float(gain))
   model = model_for(delay_s, timestep_s, activation_dynamics, integrator)
   nu = model.nu
   if plan.feedforward.shape[1] != nu:
@@ -547,3 +546,66 @@ def _post_process(model, result: SimulationResult, loads: bool, stability: bool)
       gain, bias = tm.force_gain_bias(d.actuator_length.copy(), d.actuator_velocity.copy())
       terms = _stability.hessian_terms(tm, gain, bias)
       result.stability_eigenvalue[k] = _stability.min_eigen(terms.hessian(result.activation[k]))[0]
+
+
+# --------------------------------------------------------------------------
+# The paper's Cases 4 and 5.
+# --------------------------------------------------------------------------
+
+CASE4_GAINS = (0.0, 100.0, 150.0, 200.0, 600.0)
+CASE5_DELAYS_S = (0.0, 0.015, 0.030)
+
+
+@dataclasses.dataclass
+class Sweep:
+  """Runs that differ in one setting.
+
+  Attributes:
+    varied: the setting's name (``"gain"`` or ``"delay_s"``).
+    values: the values, in order.
+    results: one :class:`SimulationResult` per value.
+    rows: the tidy summary table: one dict per run with ``varied``'s value,
+      the :data:`METRIC_KEYS` and ``rms_velocity_error_rad_s``.
+  """
+
+  varied: str
+  values: tuple
+  results: list
+  rows: list
+
+  def time_series(self) -> list[dict]:
+    """Long-format table: one row per (value, step) with time, angle and velocity errors."""
+    out = []
+    for value, r in zip(self.values, self.results):
+      for t, e, v in zip(r.times_s, r.angle_error_rad, r.velocity_error_rad_s):
+        out.append({self.varied: value, "time_s": float(t), "angle_error_rad": float(e),
+                    "velocity_error_rad_s": float(v)})
+    return out
+
+
+def sweep(plan: Plan, varied: str, values, **simulate_kwargs) -> Sweep:
+  """Simulate ``plan`` once per value of ``varied`` (a :func:`simulate` keyword)."""
+  if varied not in ("gain", "delay_s"):
+    raise InputError(f"varied: expected 'gain' or 'delay_s', got {varied!r}")
+  results, rows = [], []
+  for value in values:
+    r = simulate(plan, **{**simulate_kwargs, varied: value})
+    row = {varied: float(value), **r.metrics(),
+           "rms_velocity_error_rad_s": float(np.sqrt(np.mean(r.velocity_error_rad_s**2)))}
+    results.append(r)
+    rows.append(row)
+  return Sweep(varied, tuple(float(v) for v in values), results, rows)
+
+
+def case4(plan: Plan | None = None, gains=CASE4_GAINS, delay_s: float = 0.015,
+          perturbations: Sequence[Perturbation] = (PAPER_PERTURBATION,), **simulate_kwargs) -> Sweep:
+  """Case 4: spindle-gain sweep at 15 ms under the paper's perturbation (min-jerk plan)."""
+  plan = plan or make_plan("min_jerk")
+  return sweep(plan, "gain", gains, delay_s=delay_s, perturbations=perturbations, **simulate_kwargs)
+
+
+def case5(plan: Plan | None = None, delays_s=CASE5_DELAYS_S, gain: float = 150.0,
+          perturbations: Sequence[Perturbation] = (PAPER_PERTURBATION,), **simulate_kwargs) -> Sweep:
+  """Case 5: delay sweep at G_s = 150 under the paper's perturbation (min-jerk plan)."""
+  plan = plan or make_plan("min_jerk")
+  return sweep(plan, "delay_s", delays_s, gain=gain, perturbations=perturbations, **simulate_kwargs)

@@ -24,10 +24,12 @@ Decisions:
     sensors get ``nsample = n`` history samples, zero-order-hold
     interpolation, and ``delay = (n - 1/2) dt`` for a delay of ``n`` physics
     steps. Measured (see ``tests/test_spindle.py``): with ``delay = n dt``
-    exactly, the floating-point accumulation of ``mjData.time`` makes the
-    read-out one step late for n >= 12 after ~2 s of simulated time; with the
-    half-step offset the zero-order hold selects the sample taken exactly ``n``
-    steps earlier at every time tested (dt = 0.1..2 ms, n = 1..100, up to 10 s).
+    exactly and a history longer than ``n`` samples, the floating-point
+    accumulation of ``mjData.time`` makes the read-out one step late from
+    about 1 s of simulated time on; with the half-step offset the zero-order
+    hold selects the sample taken exactly ``n`` steps earlier at every time
+    tested (dt = 0.1..2 ms, n = 1..100, history n..n+2 samples, up to 10 s),
+    so native delays do give exact step delays and no ring buffer is needed.
     The history lives in ``mjData.history`` (saved with ``mjSTATE_HISTORY``),
     ``mj_resetData`` clears it, and :func:`reset_history` then fills it with the
     initial lengths and velocities (the body was at rest in its initial

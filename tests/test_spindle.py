@@ -1,0 +1,138 @@
+"""Reflex law and native sensor delays (mjtrunk.spindle)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjtrunk import spindle
+from mjtrunk.errors import InputError
+from mjtrunk.model import TrunkModel, cardan_to_ball, load_spec
+
+DT = 0.001
+FLEXED = cardan_to_ball(np.array([0.05, 0.0, 0.0]))[0]
+UPRIGHT = cardan_to_ball(np.zeros(3))[0]
+
+
+def _drive(n_delay: int, k_change: int, extra: int = 3, dt: float = DT, extra_samples: int = 0):
+  """Hold the trunk upright, jump to 0.05 rad flexion at step ``k_change``.
+
+  ``extra_samples`` enlarges the sensors' history beyond what the delay needs.
+  Returns the first step at which the feedback activation is non-zero and the
+  model/data used.
+  """
+  spec = load_spec()
+  n = spindle.add_sensor_delay(spec, n_delay * dt, dt)
+  assert n == n_delay
+  if extra_samples:
+    for sensor in spec.sensors:
+      if sensor.nsample:
+        sensor.nsample += extra_samples
+  model = spec.compile()
+  data = mujoco.MjData(model)
+  tm = TrunkModel(model)
+  n_steps = k_change + n_delay + extra
+  lengths_upright = tm.lengths(UPRIGHT)
+  desired_l = np.tile(lengths_upright, (n_steps, 1))
+  desired_v = np.zeros((n_steps, model.nu))
+  reflex = spindle.Reflex(model, data, desired_l, desired_v, tm.l0_m, spindle.SpindleParams(gain=150.0))
+  data.qpos[:] = UPRIGHT
+  mujoco.mj_forward(model, data)
+  spindle.reset_history(model, data)
+  fb = np.zeros(model.nu)
+  first = None
+  for k in range(n_steps):
+    data.qpos[:] = FLEXED if k >= k_change else UPRIGHT
+    data.qvel[:] = 0.0
+    mujoco.mj_step1(model, data)
+    reflex(k, fb)
+    if first is None and np.any(fb > 0):
+      first = k
+    mujoco.mj_step2(model, data)
+  return first, model, data
+
+
+@pytest.mark.parametrize("n_delay", [0, 1, 15, 30, 50])
+def test_step_change_reaches_activation_after_exactly_delay_steps(n_delay):
+  first, _, _ = _drive(n_delay, k_change=7)
+  assert first == 7 + n_delay
+
+
+@pytest.mark.parametrize("n_delay", [15, 30])
+@pytest.mark.parametrize("extra_samples", [0, 1, 5])
+def test_delay_exact_late_in_a_long_run(n_delay, extra_samples):
+  # Measured: with delay = n dt exactly and a history longer than n samples,
+  # MuJoCo's accumulated mjData.time makes the read-out one step late from
+  # ~1 s on; the half-step offset of add_sensor_delay keeps it exact.
+  first, _, _ = _drive(n_delay, k_change=1994, extra_samples=extra_samples)
+  assert first == 1994 + n_delay
+
+
+def test_reset_clears_history():
+  _, model, data = _drive(15, k_change=5, extra=20)
+  hist_after_run = data.history.copy()
+  mujoco.mj_resetData(model, data)
+  data.qpos[:] = UPRIGHT
+  mujoco.mj_forward(model, data)
+  spindle.reset_history(model, data)
+  fresh = mujoco.MjData(model)
+  fresh.qpos[:] = UPRIGHT
+  mujoco.mj_forward(model, fresh)
+  spindle.reset_history(model, fresh)
+  assert not np.array_equal(hist_after_run, data.history)
+  np.testing.assert_array_equal(data.history, fresh.history)
+  # The first delayed read-out is the true current length (at rest before t = 0).
+  mujoco.mj_step1(model, data)
+  lid, _, tid = spindle.sensor_addresses(model)
+  np.testing.assert_array_equal(data.sensordata[model.sensor_adr[lid]], data.ten_length[tid])
+
+
+def test_history_is_saved_with_the_state():
+  model, _ = spindle.build_model(0.015, DT)
+  assert model.nhistory > 0
+  assert mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_HISTORY) == model.nhistory
+
+
+def test_fused_reflex_matches_reference_law():
+  model, _ = spindle.build_model(0.0, DT)
+  data = mujoco.MjData(model)
+  tm = TrunkModel(model)
+  rng = np.random.default_rng(3)
+  params = spindle.SpindleParams(gain=150.0)
+  n = 40
+  l0 = tm.l0_m
+  desired_l = l0 * (1 + rng.normal(0, 0.01, (n, model.nu)))
+  desired_v = rng.normal(0, 0.05, (n, model.nu))
+  reflex = spindle.Reflex(model, data, desired_l, desired_v, l0, params)
+  lid, vid, _ = spindle.sensor_addresses(model)
+  out = np.empty(model.nu)
+  for k in range(n):
+    sensed_l = l0 * (1 + rng.normal(0, 0.01, model.nu))
+    sensed_v = rng.normal(0, 0.05, model.nu)
+    data.sensordata[model.sensor_adr[lid]] = sensed_l
+    data.sensordata[model.sensor_adr[vid]] = sensed_v
+    reflex(k, out)
+    ref = spindle.feedback_activation(sensed_l, sensed_v, desired_l[k], desired_v[k], l0, params)
+    np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-15)
+    assert np.all(out >= 0) and np.all(out <= spindle.FEEDBACK_SATURATION)
+
+
+def test_reference_law_values():
+  params = spindle.SpindleParams(gain=100.0, velocity_gain=0.5, rate_to_activation=0.001)
+  # strain 0.01, strain rate 0.2/s: R = 100 (0.01 + 0.5 * 0.2**0.3)
+  r = spindle.firing_rate([1.01], [0.2], [1.0], [0.0], [1.0], params)
+  assert r[0] == pytest.approx(100 * (0.01 + 0.5 * 0.2**0.3), rel=1e-12)
+  # Shortening silences the reflex; saturation caps it.
+  assert spindle.firing_rate([0.99], [-0.2], [1.0], [0.0], [1.0], params)[0] == 0.0
+  big = spindle.SpindleParams(gain=1e6, velocity_gain=0.5, rate_to_activation=1.0)
+  assert spindle.feedback_activation([1.1], [0.0], [1.0], [0.0], [1.0], big)[0] == 0.35
+
+
+def test_bad_delays_rejected():
+  with pytest.raises(InputError, match="delay_s"):
+    spindle.delay_steps(-0.001, DT)
+  with pytest.raises(InputError, match="delay_s"):
+    spindle.delay_steps(0.0155, DT)
+  with pytest.raises(InputError, match="gain"):
+    spindle.SpindleParams(gain=-1.0)
