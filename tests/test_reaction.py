@@ -1,0 +1,140 @@
+"""L5/S1 joint reaction: muscle force vectors vs qfrc_actuator, rest loads, Newton-Euler vs MuJoCo, moment arms."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjtrunk import activation, inverse
+from mjtrunk.cli.activations_cmd import closed_form_min_jerk
+from mjtrunk.model import GRAVITY_M_S2, TrunkModel, cardan_to_ball
+from mjtrunk.trajectory import Trajectory
+
+
+@pytest.fixture(scope="module")
+def tm():
+  return TrunkModel()
+
+
+@pytest.fixture(scope="module")
+def task(tm):
+  return closed_form_min_jerk(tm.model, (math.pi / 3, 0, 0), 1.0, 21)
+
+
+def _static(tm, angles):
+  angles = np.atleast_2d(np.asarray(angles, dtype=float))
+  qpos, qvel, qacc = cardan_to_ball(angles)
+  n = len(angles)
+  torques = inverse.net_joint_torques(tm.model, qpos, qvel, qacc)
+  return Trajectory(np.arange(n) * 0.01, angles, np.zeros_like(angles), np.zeros_like(angles), qpos, qvel, qacc,
+                    torques)
+
+
+@pytest.mark.parametrize("posture", [(0.0, 0.0, 0.0), (0.6, 0.0, 0.0), (1.05, 0.0, 0.0), (0.8, 0.3, -0.4),
+                                     (0.3, -0.4, 0.6)])
+def test_muscle_force_moments_equal_qfrc_actuator(tm, posture):
+  m, d = tm.model, tm.data
+  rng = np.random.default_rng(7)
+  d.qpos[:] = cardan_to_ball(np.array(posture))[0]
+  d.qvel[:] = rng.normal(size=3)
+  d.ctrl[:] = rng.uniform(0, 1, tm.n_muscles)
+  mujoco.mj_forward(m, d)
+  forces, points = inverse.muscle_force_vectors(tm, -d.actuator_force.copy())
+  rot = d.xmat[tm.trunk_id].reshape(3, 3)
+  moment = rot.T @ np.cross(points - d.xanchor[tm.joint_id], forces).sum(axis=0)
+  np.testing.assert_allclose(moment, d.qfrc_actuator, atol=1e-9)
+  if posture[0] > 0.5:  # some posterior muscles wrap over their pelvis cylinders here
+    assert np.any(d.ten_wrapnum[tm.tendon_ids] > 2)
+
+
+def test_rest_upright_muscles_off(tm):
+  traj = _static(tm, [(0.0, 0.0, 0.0)])
+  d = tm.set_state(traj.qpos[0])
+  gain, bias = tm.force_gain_bias(d.actuator_length.copy(), np.zeros(tm.n_muscles))
+  passive = -bias  # activation 0: only the passive force pulls
+  forces, _ = inverse.muscle_force_vectors(tm, passive)
+  pull = -forces[:, 2].sum()  # downward pull of the muscles on the trunk, N
+  r = inverse.joint_reaction(tm, traj, passive[None])
+  mg = tm.mass_kg * GRAVITY_M_S2
+  assert mg == pytest.approx(343.35)
+  assert r.compression_n[0] == pytest.approx(mg + pull, abs=1e-9)
+  assert pull >= 0
+  assert abs(r.anterior_shear_n[0]) < 1e-9 and abs(r.lateral_shear_n[0]) < 1e-9
+  # No muscle force at all: exactly the weight.
+  assert inverse.joint_reaction(tm, traj, np.zeros((1, 18))).compression_n[0] == pytest.approx(mg, abs=1e-9)
+
+
+def test_rest_flexed_muscles_off(tm):
+  theta = math.pi / 3
+  traj = _static(tm, [(theta, 0.0, 0.0)])
+  r = inverse.joint_reaction(tm, traj, np.zeros((1, 18)))
+  mg = tm.mass_kg * GRAVITY_M_S2
+  # Pelvis holds the weight: along the trunk axis m g cos, posterior shear m g sin.
+  np.testing.assert_allclose(r.force_trunk_n[0], mg * np.array([-math.sin(theta), 0.0, math.cos(theta)]),
+                             atol=1e-9)
+
+
+def test_reaction_matches_mujoco_cfrc_int(tm, task):
+  # Independent check with MuJoCo's Newton-Euler pass: mj_rnePostConstraint's
+  # cfrc_int (force part) on the trunk is the force from the pelvis. In MuJoCo
+  # 4.0.1 it includes the spatial tendons' pull on the bodies (cfrc_ext), so it
+  # must equal R with the muscles' tensions, and m a - m g with none.
+  rng = np.random.default_rng(11)
+  act = rng.uniform(0, 1, (task.n_frames, 18))
+  m, d = tm.model, tm.data
+  tensions = np.zeros((task.n_frames, 18))
+  mj_on, mj_off = np.zeros((task.n_frames, 3)), np.zeros((task.n_frames, 3))
+  for k in range(task.n_frames):
+    d.qpos[:], d.qvel[:], d.qacc[:] = task.qpos[k], task.qvel[k], task.qacc[k]
+    for ctrl, out in ((act[k], mj_on), (None, mj_off)):
+      mujoco.mj_inverse(m, d)
+      if ctrl is None:
+        d.actuator_force[:] = 0
+      else:
+        d.ctrl[:] = ctrl
+        mujoco.mj_fwdActuation(m, d)
+        tensions[k] = -d.actuator_force
+      mujoco.mj_rnePostConstraint(m, d)
+      out[k] = d.xmat[tm.trunk_id].reshape(3, 3).T @ d.cfrc_int[tm.trunk_id, 3:]
+  r_on = inverse.joint_reaction(tm, task, tensions)
+  r_off = inverse.joint_reaction(tm, task, np.zeros_like(tensions))
+  np.testing.assert_allclose(r_off.force_trunk_n, mj_off, atol=1e-8)
+  np.testing.assert_allclose(r_on.force_trunk_n, mj_on, atol=1e-7)
+  assert np.abs(r_on.force_trunk_n - r_off.force_trunk_n).max() > 100  # the muscles matter
+
+
+def test_reaction_during_movement(tm, task):
+  plain = activation.static_optimization(tm, task)
+  stable = activation.static_optimization(tm, task, stability_constraint=True, stiffness_model="full")
+  rp = inverse.joint_reaction(tm, task, plain.tensions_n)
+  rs = inverse.joint_reaction(tm, task, stable.tensions_n)
+  # Sagittal: no lateral shear; muscles compress the joint well beyond the weight.
+  assert np.abs(rp.lateral_shear_n).max() < 1e-6 and np.abs(rs.lateral_shear_n).max() < 1e-6
+  assert rp.compression_n.max() > 3 * tm.mass_kg * GRAVITY_M_S2
+  # The stability constraint's co-activation raises compression (paper, qualitative).
+  assert rs.compression_n.mean() > rp.compression_n.mean()
+  assert np.all(rs.compression_n >= rp.compression_n - 1e-6)
+  s = activation.summarize(plain, rp)
+  assert s["peak_compression_n"] == pytest.approx(rp.compression_n.max())
+  assert abs(s["peak_anterior_shear_n"]) == pytest.approx(np.abs(rp.anterior_shear_n).max())
+
+
+def test_moment_arms_over_motion(tm, task):
+  arms = inverse.moment_arms_over_motion(tm, task)
+  assert arms.shape == (task.n_frames, 18, 3)
+  np.testing.assert_allclose(arms[7], tm.moment_arms(task.qpos[7]), atol=1e-12)
+  names = tm.muscle_names
+  flex = arms[:, :, 1]
+  for n in ("r_ra", "l_ra", "r_eo1", "l_eo1"):
+    assert np.all(flex[:, names.index(n)] > 0)  # flexors throughout
+  # Obliques: IO1 and EO2 are flexors upright, but their lines pass the joint near 60 deg.
+  assert flex[0, names.index("r_io1")] > 0.05 and abs(flex[-1, names.index("r_io1")]) < 0.01
+  for n in ("r_il", "r_lt", "l_lt", "r_ld1"):
+    i = names.index(n)
+    assert np.all(flex[:, i] < 0)  # extensors keep their arm (wrapping)
+    assert flex[-1, i] <= 0.8 * flex[0, i]
+  trunk = inverse.moment_arms_over_motion(tm, task, frame="trunk")
+  np.testing.assert_allclose(trunk[:, :, 1], flex, atol=1e-12)  # sagittal: same flexion axis

@@ -1,0 +1,136 @@
+"""Stability Hessian: gravity term vs finite differences, muscle term vs its definition, loads, profiles."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from mjtrunk import activation, stability
+from mjtrunk.cli.activations_cmd import closed_form_min_jerk
+from mjtrunk.errors import InputError
+from mjtrunk.model import GRAVITY_M_S2, TrunkModel, load_model
+
+
+@pytest.fixture(scope="module")
+def tm():
+  return TrunkModel()
+
+
+def _rotvec_matrix(v):
+  return Rotation.from_rotvec(np.asarray(v, dtype=float)).as_matrix()
+
+
+def _fd_hessian(fun, step=1e-4):
+  """Second-order central differences of fun(dq) at dq = 0, (3, 3)."""
+  h = np.zeros((3, 3))
+  e = np.eye(3) * step
+  for i in range(3):
+    for j in range(3):
+      h[i, j] = (fun(e[i] + e[j]) - fun(e[i] - e[j]) - fun(-e[i] + e[j]) + fun(-e[i] - e[j])) / (4 * step**2)
+  return h
+
+
+def test_upright_gravity_hessian(tm):
+  h = stability.external_hessian(np.eye(3), tm)
+  mgh = tm.mass_kg * GRAVITY_M_S2 * 0.35
+  assert mgh == pytest.approx(120.2, abs=0.05)
+  np.testing.assert_allclose(h, -mgh * np.diag([1.0, 1.0, 0.0]), atol=1e-9)
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.3, math.pi / 3, 1.2])
+def test_planar_gravity_stiffness(tm, theta):
+  rot = _rotvec_matrix(np.array([0.0, theta, 0.0]))
+  h = stability.external_hessian(rot, tm)
+  assert h[1, 1] == pytest.approx(-tm.gravity_moment_stiffness * math.cos(theta), rel=1e-12)
+
+
+@pytest.mark.parametrize("posture", [(0.4, 0.0, 0.0), (1.0, 0.3, -0.2), (0.2, -0.5, 0.7)])
+def test_gravity_hessian_matches_finite_differences(tm, posture):
+  from mjtrunk.model import cardan_to_matrix
+  rot = cardan_to_matrix(np.array(posture))
+  c, m = tm.com_m, tm.mass_kg
+
+  def potential(dq):  # P_g(R exp([dq]x)), trunk-frame rotation vector
+    return m * GRAVITY_M_S2 * (rot @ _rotvec_matrix(dq) @ c)[2]
+  np.testing.assert_allclose(stability.external_hessian(rot, tm), _fd_hessian(potential), atol=1e-4)
+
+
+def test_length_hessians_match_second_differences_of_length(tm):
+  qpos = tm.set_state((0.9, 0.2, -0.1)).qpos.copy()
+  m, d = tm.model, tm.data
+  s = stability.length_hessians(tm)
+
+  def lengths(dq):
+    d.qpos[:] = qpos
+    mujoco.mj_integratePos(m, d.qpos, dq, 1.0)
+    mujoco.mj_fwdPosition(m, d)
+    return d.actuator_length.copy()
+  fd = np.stack([_fd_hessian(lambda dq, i=i: lengths(dq)[i], step=1e-3) for i in range(tm.n_muscles)])
+  np.testing.assert_allclose(s, fd, atol=2e-5)
+  assert np.abs(s).max() > 0.01  # not trivially zero
+
+
+def test_hessian_is_affine_in_activation_with_bergmark_stiffness(tm):
+  rng = np.random.default_rng(3)
+  d = tm.set_state((0.7, 0.1, 0.05), (0.5, 0.1, -0.2))
+  gain, bias = tm.force_gain_bias(d.actuator_length.copy(), d.actuator_velocity.copy())
+  for q in (4.0, 20.0):
+    terms = stability.hessian_terms(tm, gain, bias, q=q)
+    a = rng.uniform(0, 1, tm.n_muscles)
+    tension = -(gain * a + bias)
+    r = terms.moment
+    k = q * tension / d.actuator_length
+    expected = np.einsum("i,ij,ik->jk", k, r, r) + terms.gravity
+    np.testing.assert_allclose(terms.hessian(a), expected, atol=1e-9)
+    v = np.array([0.3, -0.8, 0.52])
+    v /= np.linalg.norm(v)
+    w, c = terms.cut(v)
+    assert w @ a + c == pytest.approx(v @ expected @ v, abs=1e-9)
+    assert np.all(w >= -1e-12)  # first order: activation only adds stiffness
+  full = stability.hessian_terms(tm, gain, bias, q=4.0, stiffness_model="full")
+  first = stability.hessian_terms(tm, gain, bias, q=4.0)
+  s = stability.length_hessians(tm)
+  a = rng.uniform(0, 1, tm.n_muscles)
+  np.testing.assert_allclose(full.hessian(a) - first.hessian(a),
+                             np.einsum("i,ijk->jk", -(gain * a + bias), s), atol=1e-9)
+
+
+def test_extra_load_equals_a_load_built_into_the_model(tm):
+  point = (0.35, 0.0, 0.25)
+  loaded = TrunkModel(load_model(hand_load_kg=10.0, hand_load_position_m=point))
+  rot = _rotvec_matrix(np.array([0.0, 0.8, 0.0]))
+  np.testing.assert_allclose(stability.external_hessian(rot, loaded),
+                             stability.external_hessian(rot, tm, [stability.Load(10.0, point)]), atol=1e-9)
+  np.testing.assert_allclose(stability.external_hessian(rot, tm, [(10.0, point)]),
+                             stability.external_hessian(rot, tm) + stability.gravity_hessian(rot, point, 10.0))
+
+
+def test_stiffness_profile_against_result(tm):
+  traj = closed_form_min_jerk(tm.model, (math.pi / 3, 0, 0), 1.0, 21)
+  result = activation.static_optimization(tm, traj, q=4.0)
+  for q in (4.0, 10.0, 40.0):
+    prof = stability.stiffness_profile(tm, traj, result.activations, q=q)
+    np.testing.assert_allclose(prof.required_flexion_nm_rad,
+                               tm.gravity_moment_stiffness * np.cos(traj.angles_rad[:, 0]) + prof.epsilon_nm_rad,
+                               rtol=1e-9)
+    if q == 4.0:
+      np.testing.assert_allclose(prof.lambda_min_nm_rad, result.lambda_min_nm_rad, atol=1e-9)
+      np.testing.assert_allclose(prof.achieved_flexion_nm_rad, result.stiffness_flexion_nm_rad, atol=1e-9)
+  low = stability.stiffness_profile(tm, traj, result.activations, q=4.0)
+  high = stability.stiffness_profile(tm, traj, result.activations, q=40.0)
+  np.testing.assert_allclose(high.achieved_flexion_nm_rad, 10 * low.achieved_flexion_nm_rad, rtol=1e-9)
+
+
+@pytest.mark.parametrize("call, field", [
+    (lambda tm: stability.hessian_terms(tm, np.zeros(18), np.zeros(18), q=-1), "q"),
+    (lambda tm: stability.hessian_terms(tm, np.zeros(18), np.zeros(18), stiffness_model="x"), "stiffness_model"),
+    (lambda tm: stability.external_hessian(np.eye(3), tm, [(-1.0, (0, 0, 0))]), "loads"),
+    (lambda tm: stability.external_hessian(np.eye(3), tm, ["box"]), "loads"),
+])
+def test_bad_input(tm, call, field):
+  with pytest.raises(InputError, match=field):
+    call(tm)
