@@ -181,7 +181,8 @@ def test_stills_strip_png(tmp_path):
   pert = np.zeros((n, 3))
   pert[(inp.times_s >= 0.15) & (inp.times_s < 0.22), 1] = 30.0
   inp = render.RenderInput(inp.times_s, inp.qpos, perturbation_nm=pert, case="Case 4", gain=150, delay_s=0.015)
-  np.testing.assert_allclose(render.still_times(inp, 3), [0.05, 0.38, 0.71], atol=1e-9)  # last active sample 0.21 s + 0.5 s
+  # Window: 0.1 s before onset (0.15 s) to 0.5 s after the last active sample (0.21 s).
+  np.testing.assert_allclose(render.still_times(inp, 3), [0.05, 0.38, 0.71], atol=1e-9)
   out = render.render_stills(inp, tmp_path / "stills.png", n=3, size=(160, 120))
   image = np.asarray(Image.open(out))
   assert image.shape == (120, 480, 3)
