@@ -10,7 +10,7 @@ import pytest
 import qpsolvers
 
 from mjtrunk import activation, stability
-from mjtrunk.cli.activations_cmd import closed_form_min_jerk
+from mjtrunk import trajectory
 from mjtrunk.errors import InputError
 from mjtrunk.model import TrunkModel
 
@@ -26,7 +26,8 @@ def tm():
 @pytest.fixture(scope="module")
 def task(tm):
   """The paper's task: upright to 60 deg flexion in 1 s (min-jerk quintic)."""
-  return closed_form_min_jerk(tm.model, (math.pi / 3, 0, 0), 1.0, N_FRAMES)
+  return trajectory.optimize("min_jerk", target=(math.pi / 3, 0, 0), duration_s=1.0, dt_s=1.0 / (N_FRAMES - 1),
+                             model=tm.model)
 
 
 @pytest.fixture(scope="module")
@@ -166,7 +167,7 @@ def test_flexors_launch_extensors_brake_and_hold(tm, task, plain):
 
 
 def test_infeasible_task_reports_first_failing_time(tm):
-  fast = closed_form_min_jerk(tm.model, (math.pi / 3, 0, 0), 0.2, 41)
+  fast = trajectory.optimize("min_jerk", target=(math.pi / 3, 0, 0), duration_s=0.2, dt_s=0.005, model=tm.model)
   result = activation.static_optimization(tm, fast)
   assert result.infeasible
   first = result.infeasible[0]

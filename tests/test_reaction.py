@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mjtrunk import activation, inverse
-from mjtrunk.cli.activations_cmd import closed_form_min_jerk
+from mjtrunk import trajectory
 from mjtrunk.model import GRAVITY_M_S2, TrunkModel, cardan_to_ball
 from mjtrunk.trajectory import Trajectory
 
@@ -21,7 +21,7 @@ def tm():
 
 @pytest.fixture(scope="module")
 def task(tm):
-  return closed_form_min_jerk(tm.model, (math.pi / 3, 0, 0), 1.0, 21)
+  return trajectory.optimize("min_jerk", target=(math.pi / 3, 0, 0), duration_s=1.0, dt_s=0.05, model=tm.model)
 
 
 def _static(tm, angles):

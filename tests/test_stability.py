@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from mjtrunk import activation, stability
-from mjtrunk.cli.activations_cmd import closed_form_min_jerk
+from mjtrunk import trajectory
 from mjtrunk.errors import InputError
 from mjtrunk.model import GRAVITY_M_S2, TrunkModel, load_model
 
@@ -110,7 +110,7 @@ def test_extra_load_equals_a_load_built_into_the_model(tm):
 
 
 def test_stiffness_profile_against_result(tm):
-  traj = closed_form_min_jerk(tm.model, (math.pi / 3, 0, 0), 1.0, 21)
+  traj = trajectory.optimize("min_jerk", target=(math.pi / 3, 0, 0), duration_s=1.0, dt_s=0.05, model=tm.model)
   result = activation.static_optimization(tm, traj, q=4.0)
   for q in (4.0, 10.0, 40.0):
     prof = stability.stiffness_profile(tm, traj, result.activations, q=q)

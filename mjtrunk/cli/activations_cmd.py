@@ -16,49 +16,12 @@ from mjtrunk.cli import common
 from mjtrunk.errors import InputError
 
 
-def closed_form_min_jerk(model, target=(math.pi / 3, 0.0, 0.0), duration_s: float = 1.0, n_frames: int = 101):
-  """The min-jerk quintic ``theta(t) = theta_f (10 tau^3 - 15 tau^4 + 6 tau^5)`` as a Trajectory.
-
-  Used until/unless :func:`mjtrunk.trajectory.optimize` is available (the
-  min-jerk optimum *is* this quintic, coefficients zero).
-
-  Args:
-    model: ``mujoco.MjModel``.
-    target: ``(3,)`` final Cardan angles, rad (start upright).
-    duration_s: movement time, s.
-    n_frames: number of samples including both ends.
-  """
-  from mjtrunk.inverse import net_joint_torques
-  from mjtrunk.model import cardan_to_ball
-  from mjtrunk.trajectory import Trajectory
-  if not duration_s > 0:
-    raise InputError(f"duration: must be > 0 s, got {duration_s}")
-  if int(n_frames) < 2:
-    raise InputError(f"n_frames: must be >= 2, got {n_frames}")
-  t = np.linspace(0.0, duration_s, int(n_frames))
-  tau = t / duration_s
-  s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
-  ds = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / duration_s
-  dds = (60 * tau - 180 * tau**2 + 120 * tau**3) / duration_s**2
-  theta_f = np.asarray(target, dtype=float)
-  ang, rat, acc = s[:, None] * theta_f, ds[:, None] * theta_f, dds[:, None] * theta_f
-  qpos, qvel, qacc = cardan_to_ball(ang, rat, acc)
-  torques = net_joint_torques(model, qpos, qvel, qacc)
-  return Trajectory(t, ang, rat, acc, qpos, qvel, qacc, torques, cost="min_jerk",
-                    diagnostics={"solver": "closed form"})
-
-
 def planned_trajectory(model, cost: str, target=(math.pi / 3, 0.0, 0.0), duration_s: float = 1.0,
                        dt_s: float = 0.01):
-  """The optimal trajectory for ``cost`` from :func:`mjtrunk.trajectory.optimize` when it exists,
-  else (``min_jerk`` only) the closed-form quintic."""
+  """The optimal rest-to-rest trajectory from upright for ``cost`` (:func:`mjtrunk.trajectory.optimize`)."""
   from mjtrunk import trajectory
-  optimize = getattr(trajectory, "optimize", None)
-  if optimize is not None:
-    return optimize(cost, start=(0.0, 0.0, 0.0), target=target, duration_s=duration_s, dt_s=dt_s, model=model)
-  if cost != "min_jerk":
-    raise InputError(f"cost: only 'min_jerk' is available until the trajectory optimizer lands, got {cost!r}")
-  return closed_form_min_jerk(model, target, duration_s, int(round(duration_s / dt_s)) + 1)
+  return trajectory.optimize(cost, start=(0.0, 0.0, 0.0), target=tuple(target), duration_s=duration_s, dt_s=dt_s,
+                             model=model)
 
 
 def add_task_arguments(p) -> None:
