@@ -1,0 +1,168 @@
+"""Closed-loop forward simulation (mjtrunk.simulate)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mjtrunk import simulate as sim
+from mjtrunk.errors import InputError
+from mjtrunk.model import TrunkModel
+
+FAST = dict(compute_loads=False, compute_stability=False)
+
+
+@pytest.fixture(scope="module")
+def plan():
+  return sim.make_plan("min_jerk")
+
+
+@pytest.fixture(scope="module")
+def perturbed(plan):
+  return sim.simulate(plan, gain=150.0, delay_s=0.015, perturbations=[sim.PAPER_PERTURBATION])
+
+
+def test_forward_tracks_the_plan_without_perturbation_or_reflex(plan):
+  r = sim.simulate(plan, reflex=False, **FAST)
+  assert not r.diverged
+  assert r.times_s[-1] == pytest.approx(1.0)
+  # Inverse (mj_inverse + static optimisation) and forward (implicitfast) agree.
+  assert abs(r.angle_error_rad[-1]) < 0.01
+  assert np.max(np.abs(r.angle_error_rad)) < 0.01
+  assert r.angles_rad[-1, 0] == pytest.approx(np.pi / 3, abs=0.01)
+  assert abs(r.velocity_error_rad_s[-1]) < 0.01
+
+
+def test_gain_zero_is_bit_identical_to_no_reflex(plan):
+  a = sim.simulate(plan, gain=0.0, perturbations=[sim.PAPER_PERTURBATION], **FAST)
+  b = sim.simulate(plan, reflex=False, perturbations=[sim.PAPER_PERTURBATION], **FAST)
+  np.testing.assert_array_equal(a.qpos, b.qpos)
+  np.testing.assert_array_equal(a.qvel, b.qvel)
+  np.testing.assert_array_equal(a.muscle_force_n, b.muscle_force_n)
+  np.testing.assert_array_equal(a.total_activation, b.total_activation)
+  assert np.all(a.feedback == 0)
+
+
+def test_same_inputs_give_bit_identical_outputs(plan, perturbed):
+  again = sim.simulate(plan, gain=150.0, delay_s=0.015, perturbations=[sim.PAPER_PERTURBATION])
+  for name in ("qpos", "qvel", "feedback", "muscle_force_n", "reaction_n", "stability_eigenvalue"):
+    np.testing.assert_array_equal(getattr(again, name), getattr(perturbed, name), err_msg=name)
+
+
+@pytest.mark.parametrize("reflex", [False, True])
+def test_perturbation_acts_exactly_on_its_window(plan, reflex):
+  dt = 0.001
+  k0, k1 = 150, 220
+  base = sim.simulate(plan, reflex=reflex, **FAST)
+  pert = sim.simulate(plan, reflex=reflex, perturbations=[sim.flexion_perturbation(30.0, 0.15, 0.07)], **FAST)
+  longer = sim.simulate(plan, reflex=reflex, perturbations=[sim.flexion_perturbation(30.0, 0.15, 0.071)], **FAST)
+  on = np.flatnonzero(pert.external_moment_nm[:, 1])
+  np.testing.assert_array_equal(on, np.arange(k0, k1))
+  assert np.all(pert.external_moment_nm[on] == [0.0, 30.0, 0.0])
+  # States agree up to the onset step and differ right after it.
+  np.testing.assert_array_equal(base.qvel[:k0 + 1], pert.qvel[:k0 + 1])
+  assert not np.array_equal(base.qvel[k0 + 1], pert.qvel[k0 + 1])
+  # The end: a 1-step-longer pulse agrees through the end step, differs after.
+  np.testing.assert_array_equal(pert.qvel[:k1 + 1], longer.qvel[:k1 + 1])
+  assert not np.array_equal(pert.qvel[k1 + 1], longer.qvel[k1 + 1])
+  # Without reflex, 30 N m for 70 ms changes the flexion rate by about 30 * 0.07 / I_yy.
+  if not reflex:
+    i_yy = TrunkModel().inertia_about_joint[1]
+    dv = pert.qvel[k1, 1] - base.qvel[k1, 1]
+    assert dv == pytest.approx(30.0 * 0.07 / i_yy, rel=0.15)
+    assert pert.angle_error_rad[k1] > 0  # pushed further into flexion: positive error
+  del dt
+
+
+def test_activation_bounds_and_mujoco_applies_the_command(plan):
+  r = sim.simulate(plan, gain=600.0, delay_s=0.03, perturbations=[sim.PAPER_PERTURBATION], **FAST)
+  assert r.feedback.min() >= 0.0 and r.feedback.max() <= 0.35
+  assert r.feedback.max() == 0.35  # saturation reached at this gain
+  assert r.total_activation.min() >= 0.0 and r.total_activation.max() <= 1.0
+  # The force MuJoCo applied is gain * clip(ff + fb) + bias at the recorded state.
+  tm = TrunkModel(sim.model_for(0.03))
+  for k in (0, 180, 400, 777, r.n_steps - 1):
+    d = tm.set_state(r.qpos[k], r.qvel[k])
+    gain, bias = tm.force_gain_bias(d.actuator_length.copy(), d.actuator_velocity.copy())
+    np.testing.assert_allclose(r.muscle_force_n[k], -(gain * r.total_activation[k] + bias), rtol=1e-9, atol=1e-9)
+
+
+def test_reflex_reduces_the_perturbation_error(plan, perturbed):
+  none = sim.simulate(plan, reflex=False, perturbations=[sim.PAPER_PERTURBATION], **FAST)
+  m0, m1 = none.metrics(), perturbed.metrics()
+  assert m0["final_angle_error_rad"] > 0.1  # without spindles an error remains (and grows)
+  assert m1["rms_angle_error_rad"] < 0.2 * m0["rms_angle_error_rad"]
+  assert m1["peak_feedback_activation"] > 0
+
+
+def test_metrics_keys_and_json(perturbed):
+  m = perturbed.metrics()
+  assert tuple(m) == sim.METRIC_KEYS
+  assert isinstance(m["diverged"], bool) and m["diverged"] is False
+  assert m["realtime_factor"] > 0
+  json.dumps(m)
+
+
+def test_loads_and_stability_agree_with_the_planning_modules(plan):
+  """Unperturbed, no reflex: the run follows the plan, so its L5/S1 reaction and
+  lambda_min must match inverse.joint_reaction / activation's lambda_min on the plan."""
+  from mjtrunk import activation, inverse
+  r = sim.simulate(plan, reflex=False)
+  tm = TrunkModel()
+  so = activation.static_optimization(tm, plan.trajectory)
+  react = inverse.joint_reaction(tm, plan.trajectory, so.tensions_n)
+  n = r.n_steps  # per-step values at t_0..t_{n-1}; the plan has one more frame
+  # Measured differences: 0.3 N compression, 0.05 N shear, 0.01 N m/rad lambda_min.
+  np.testing.assert_allclose(r.reaction_n[:, 0], react.compression_n[:n], atol=2.0)
+  np.testing.assert_allclose(r.reaction_n[:, 1], react.anterior_shear_n[:n], atol=2.0)
+  np.testing.assert_allclose(r.reaction_n[:, 2], react.lateral_shear_n[:n], atol=1e-6)
+  np.testing.assert_allclose(r.stability_eigenvalue, so.lambda_min_nm_rad[:n], atol=0.1)
+  assert r.metrics()["peak_compression_n"] == pytest.approx(np.max(r.reaction_n[:, 0]))
+
+
+def test_divergence_is_detected_with_its_time(plan):
+  r = sim.simulate(plan, reflex=False, perturbations=[sim.flexion_perturbation(3000.0, 0.2, 0.3)], **FAST)
+  assert r.diverged and r.metrics()["diverged"] is True
+  assert 0.2 < r.divergence_time_s <= 0.5
+  assert r.divergence_reason
+  assert r.times_s[-1] < r.divergence_time_s
+  assert np.all(np.isfinite(r.qpos))
+
+
+def test_activation_dynamics_option(plan):
+  r = sim.simulate(plan, activation_dynamics=True, perturbations=[sim.PAPER_PERTURBATION], **FAST)
+  assert not r.diverged
+  # The muscle's activation state lags its command.
+  assert not np.allclose(r.activation, r.total_activation)
+  assert np.all((r.activation >= 0) & (r.activation <= 1))
+
+
+def test_case_tables(plan):
+  c4 = sim.case4(plan, **FAST)
+  c5 = sim.case5(plan, **FAST)
+  assert [row["gain"] for row in c4.rows] == list(sim.CASE4_GAINS)
+  assert [row["delay_s"] for row in c5.rows] == list(sim.CASE5_DELAYS_S)
+  for row in c4.rows + c5.rows:
+    assert set(sim.METRIC_KEYS) <= set(row)
+  rms = {row["gain"]: row["rms_angle_error_rad"] for row in c4.rows}
+  # Calibration target (the constants were fixed once on exactly this scenario).
+  assert rms[150.0] == min(rms.values())
+  long = c5.time_series()
+  assert len(long) == 3 * 1001 and set(long[0]) == {"delay_s", "time_s", "angle_error_rad", "velocity_error_rad_s"}
+
+
+def test_bad_input(plan):
+  with pytest.raises(InputError, match="delay_s"):
+    sim.simulate(plan, delay_s=-0.01)
+  with pytest.raises(InputError, match="delay_s"):
+    sim.simulate(plan, delay_s=0.0125)
+  with pytest.raises(InputError, match="gain"):
+    sim.simulate(plan, gain=-1.0)
+  with pytest.raises(InputError, match="integrator"):
+    sim.simulate(plan, integrator="rk4")
+  with pytest.raises(InputError, match="perturbation"):
+    sim.Perturbation((0.0, 1.0), 0.1, 0.1)
+  with pytest.raises(InputError, match="feedforward"):
+    sim.Plan(plan.trajectory, plan.feedforward[:-1])
