@@ -166,3 +166,16 @@ def test_bad_input(plan):
     sim.Perturbation((0.0, 1.0), 0.1, 0.1)
   with pytest.raises(InputError, match="feedforward"):
     sim.Plan(plan.trajectory, plan.feedforward[:-1])
+
+
+def test_cli_json_and_csv(tmp_path, capsys):
+  from mjtrunk.cli import main
+  csv_path = tmp_path / "run.csv"
+  assert main(["simulate", "--json", "--csv", str(csv_path)]) == 0
+  out = json.loads(capsys.readouterr().out)
+  assert tuple(out) == sim.METRIC_KEYS
+  assert out["diverged"] is False and out["peak_feedback_activation"] > 0
+  lines = csv_path.read_text().splitlines()
+  assert lines[0].startswith("time_s,flexion_rad") and len(lines) == 1001
+  assert main(["simulate", "--delay-ms", "-5"]) == 2
+  assert "--delay-ms" in capsys.readouterr().err
