@@ -413,3 +413,51 @@ def test_gymnasium_through_shimmy():
   assert n == 5
   assert gym_env.render().shape == (64, 64, 3)
   gym_env.close()
+
+
+# --------------------------------------------------------------------------
+# Baseline policy (feed-forward + spindle reflex).
+# --------------------------------------------------------------------------
+
+from mjtrunk.env import baseline  # noqa: E402
+
+
+@pytest.mark.parametrize("task_name, delay", [("track", 0.0), ("stabilize", 0.0), ("stabilize", 0.015)])
+def test_baseline_scores_clearly_above_random(task_name, delay):
+  e = env.load(task_name, task_kwargs={"random": 0, "proprioceptive_delay_s": delay})
+  n_steps = e._step_limit  # pylint: disable=protected-access
+  ours = [baseline.episode_return(e, baseline.BaselinePolicy(e))]
+  rand_policy = baseline.random_policy(e.action_spec(), 0)
+  theirs = [baseline.episode_return(e, rand_policy) for _ in range(2)]
+  # Measured (seed 0): track 148.9 vs ~20 of 150; stabilize 196 vs ~30 of 200
+  # (15 ms delay: ~180).
+  assert min(ours) > 0.8 * n_steps
+  assert min(ours) > 3 * max(theirs)
+
+
+def test_baseline_reflex_is_what_keeps_the_trunk_on_the_plan():
+  e = env.load("track", task_kwargs={"random": 0})
+  with_reflex = baseline.episode_return(e, baseline.BaselinePolicy(e, gain=150.0))
+  err_with = np.linalg.norm(e.physics.trunk_angles() - e.task.plan.angles(e.physics.time()))
+  without = baseline.episode_return(e, baseline.BaselinePolicy(e, gain=0.0))
+  err_without = np.linalg.norm(e.physics.trunk_angles() - e.task.plan.angles(e.physics.time()))
+  # Measured (seed 0): returns 148.9 vs 110.2, final angle error 0.1 deg vs several deg.
+  assert with_reflex > without + 10 and err_with < 0.5 * err_without
+
+
+def test_baseline_uses_the_spindle_law_on_delayed_observations():
+  e = env.load("stabilize", task_kwargs={"random": 0, "proprioceptive_delay_s": 0.015})
+  policy = baseline.BaselinePolicy(e)
+  assert policy.delay_s == pytest.approx(0.015) and policy.stability_constraint
+  ts = e.reset()
+  for _ in range(60):  # past the perturbation onset window's start
+    ts = e.step(policy(ts))
+  t = e.physics.time()
+  expected = np.clip(policy.feedforward_at(t + 0.005) + trunk_spindle_feedback(policy, ts.observation, t), 0, 1)
+  np.testing.assert_allclose(policy(ts), expected, atol=1e-12)
+
+
+def trunk_spindle_feedback(policy, observation, t):
+  from mjtrunk import spindle
+  return spindle.feedback_activation(observation["muscle_lengths"], observation["muscle_velocities"],
+                                     policy.desired_lengths[0], np.zeros(18), policy.l0, policy.params)
