@@ -286,28 +286,38 @@ class RigidTrunk:
     """Net joint torque, ``(..., 3)`` N m in the trunk frame (complex-safe)."""
     omega, omega_dot = cardan_angular_kinematics(angles, rates, accelerations)
     inertia = self.inertia_kg_m2
-    h = omega @ inertia.T
+    # einsum (not @): these tiny products must not go through a threaded BLAS (slow and
+    # thread-count dependent on a busy machine).
+    h = np.einsum("...j,ij->...i", omega, inertia)
     g_body = _gravity_in_trunk_frame(angles, self.gravity_m_s2)
-    return (omega_dot @ inertia.T + np.cross(omega, h) - self.mass_kg * np.cross(self.com_m, g_body)
+    return (np.einsum("...j,ij->...i", omega_dot, inertia) + np.cross(omega, h) - self.mass_kg * np.cross(self.com_m, g_body)
             + self.armature * omega_dot + self.damping * omega)
 
   def torques_and_jacobian(self, angles, rates, accelerations):
-    """Torques ``(n, 3)`` and their exact derivatives (complex step).
+    """Torques ``(n, 3)`` and their exact derivatives.
+
+    Angles: complex step (exact to rounding). Rates and accelerations: the
+    torque is quadratic in the rates and linear in the accelerations, so
+    central differences with unit steps are exact (up to rounding).
 
     Returns:
       ``(tau, jac)`` with ``jac[t, j, m, i] = d tau_j(t) / d x_{m,i}(t)``, shape
       ``(n, 3, 3, 3)``: m = 0 angle, 1 rate, 2 acceleration; i the Cardan DoF.
     """
-    x = np.stack([angles, rates, accelerations], 0).astype(complex)    # (3, n, 3)
+    q, v, a = (np.asarray(x, dtype=float) for x in (angles, rates, accelerations))
+    n = q.shape[0]
+    jac = np.empty((n, 3, 3, 3))
     step = 1e-30
-    pert = np.broadcast_to(x, (3, 3) + x.shape).copy()                  # (m, i, 3, n, 3)
-    for m in range(3):
-      for i in range(3):
-        pert[m, i, m, :, i] += 1j * step
-    tau_p = self.torques(pert[:, :, 0], pert[:, :, 1], pert[:, :, 2])   # (m, i, n, 3)
-    jac = np.moveaxis(tau_p.imag / step, (0, 1), (2, 3))                # (n, 3, m, i)
-    tau = tau_p[0, 0].real
-    return tau, jac
+    eye = np.eye(3)[:, None, :]                                        # (i, 1, 3)
+    tau_q = self.torques(q[None] + 1j * step * eye, v[None], a[None])  # (i, n, 3)
+    jac[:, :, 0, :] = np.moveaxis(tau_q.imag / step, 0, 2)
+    # One real batch: rates +/- e_i, accelerations +/- e_i.
+    dv = np.concatenate([eye, -eye, 0 * eye, 0 * eye])                 # (12, 1, 3)
+    da = np.concatenate([0 * eye, 0 * eye, eye, -eye])
+    tau_r = self.torques(np.broadcast_to(q, (12, n, 3)), v[None] + dv, a[None] + da)
+    jac[:, :, 1, :] = np.moveaxis((tau_r[0:3] - tau_r[3:6]) / 2, 0, 2)
+    jac[:, :, 2, :] = np.moveaxis((tau_r[6:9] - tau_r[9:12]) / 2, 0, 2)
+    return tau_q[0].real, jac
 
 
 # --------------------------------------------------------------------------
@@ -419,7 +429,7 @@ class _Problem:
   def kinematics(self, c: np.ndarray) -> np.ndarray:
     """``(4, n, 3)``: angles and their first three derivatives for flat c (3N,)."""
     coeffs = np.asarray(c, dtype=float).reshape(3, self.n_basis)
-    return self.poly + self.phi @ coeffs.T
+    return self.poly + np.einsum("mtk,ik->mti", self.phi, coeffs)
 
   def samples(self, c, torques=None) -> Samples:
     k = self.kinematics(c)
