@@ -193,54 +193,43 @@ def min_jerk_flexion(target_rad: float = math.radians(60.0), duration_s: float =
   return RenderInput(times_s=times, qpos=qpos, case="min-jerk flexion (planned)")
 
 
-def from_simulation(result) -> RenderInput:
-  """A :class:`RenderInput` from a simulation result (see :mod:`mjtrunk.simulate`).
+def from_simulation(result, case: str = "") -> RenderInput:
+  """A :class:`RenderInput` from a :class:`mjtrunk.simulate.SimulationResult`.
 
-  Reads the result's attributes by name, so any object with the same fields
-  works: ``times_s``, ``qpos``, ``planned_qpos`` (or a ``trajectory`` with
-  ``qpos`` on the same grid), ``activations`` (or ``feedforward`` +
-  ``feedback``), ``perturbation_nm``, ``compression_n``, and the caption
-  fields ``case``, ``gain``, ``delay_s`` (or ``config``/``params`` holding them).
+  The video uses the result's per-step grid (``n`` steps): state ``t_k`` with
+  the values acting on ``[t_k, t_k+1)``.
+
+  * ``qpos[:n]``; the ghost is ``planned_angles_rad[:n]`` as quaternions.
+  * Muscle colours: ``activation`` (the actuator's activation, i.e. feed-forward
+    + feedback command, or its first-order state with activation dynamics).
+    Decision: the actuator's activation rather than the command, since it is
+    what produces force.
+  * ``external_moment_nm`` (world frame) for the arrow.
+  * Compression: ``reaction_n[:, 0]`` when computed (omitted if NaN).
+  * Caption: ``case``; gain and delay from ``settings`` when the reflex is on,
+    else the case is marked "no reflex". A diverged run is marked too.
   """
-  def get(obj, *names):
-    for name in names:
-      if obj is not None and hasattr(obj, name):
-        value = getattr(obj, name)
-        if value is not None:
-          return value
-    return None
-
-  times = get(result, "times_s", "time_s")
-  qpos = get(result, "qpos")
-  if times is None or qpos is None:
-    raise InputError("result: expected a simulation result with times_s and qpos")
-  planned = get(result, "planned_qpos", "qpos_planned")
-  if planned is None:
-    trajectory = get(result, "trajectory", "plan")
-    if trajectory is not None and np.shape(get(trajectory, "qpos")) == np.shape(qpos):
-      planned = trajectory.qpos
-  activations = get(result, "activations", "activation")
-  if activations is None:
-    ff, fb = get(result, "feedforward", "activations_ff"), get(result, "feedback", "activations_fb")
-    if ff is not None:
-      activations = np.asarray(ff) + (0 if fb is None else np.asarray(fb))
-  config = get(result, "config", "params", "settings")
-  delay = get(result, "delay_s")
-  if delay is None:
-    delay = get(config, "delay_s")
-  gain = get(result, "gain")
-  if gain is None:
-    gain = get(config, "gain")
-  case = get(result, "case", "name")
-  if case is None:
-    case = get(config, "case", "name")
+  n = int(result.feedback.shape[0])
+  if n < 1:
+    raise InputError("result: the simulation has no completed step to render")
+  settings = dict(getattr(result, "settings", {}) or {})
+  planned = model_lib.cardan_to_ball(np.asarray(result.planned_angles_rad[:n]))[0]
+  compression = np.asarray(result.reaction_n)[:n, 0] if np.size(result.reaction_n) else None
+  if compression is not None and not np.all(np.isfinite(compression)):
+    compression = None
+  reflex = bool(settings.get("reflex", True))
+  label = case
+  if not reflex:
+    label = f"{label} (no reflex)".strip()
+  if getattr(result, "diverged", False):
+    when = getattr(result, "divergence_time_s", None)
+    label = f"{label} (diverged{'' if when is None else f' at {when:.3f} s'})".strip()
   return RenderInput(
-      times_s=times, qpos=qpos, planned_qpos=planned, activations=activations,
-      perturbation_nm=get(result, "perturbation_nm", "perturbation_moment_nm"),
-      compression_n=get(result, "compression_n", "l5s1_compression_n"),
-      case="" if case is None else str(case),
-      gain=None if gain is None else float(gain),
-      delay_s=None if delay is None else float(delay))
+      times_s=np.asarray(result.times_s)[:n], qpos=np.asarray(result.qpos)[:n], planned_qpos=planned,
+      activations=np.asarray(result.activation)[:n], perturbation_nm=np.asarray(result.external_moment_nm)[:n],
+      compression_n=compression, case=label,
+      gain=float(settings["gain"]) if reflex and "gain" in settings else None,
+      delay_s=float(settings["delay_s"]) if reflex and "delay_s" in settings else None)
 
 
 # --------------------------------------------------------------------------
@@ -723,6 +712,35 @@ def render_stills(inp: RenderInput, out: str | os.PathLike, *, times_s=None, n: 
   except BaseException:
     tmp.unlink(missing_ok=True)
     raise
+  return out
+
+
+def paper_videos(folder: str | os.PathLike, *, fps: float = 30.0, size: Sequence[int] = (640, 480),
+                 camera: str = "side", stills: bool = True) -> dict[str, pathlib.Path]:
+  """The videos of ``mjtrunk reproduce``: Case 4 at ``G_s = 150`` and the unperturbed min-jerk movement.
+
+  Both are the paper's task (min-jerk flexion to 60 deg in 1 s, 15 ms reflex
+  delay, ``G_s = 150``); Case 4 adds the 30 N m flexion moment at 0.15 s for
+  0.07 s. Writes ``case4_gain150.mp4`` and ``min_jerk_unperturbed.mp4`` (and,
+  with ``stills``, ``case4_gain150_stills.png``) into ``folder``, reusing one
+  renderer. Returns name -> path.
+  """
+  from mjtrunk import simulate
+  folder = pathlib.Path(folder)
+  plan = simulate.make_plan()
+  case4 = from_simulation(simulate.simulate(plan, gain=150.0, delay_s=0.015,
+                                            perturbations=(simulate.PAPER_PERTURBATION,),
+                                            compute_stability=False), case="Case 4")
+  quiet = from_simulation(simulate.simulate(plan, gain=150.0, delay_s=0.015, compute_stability=False),
+                          case="min-jerk, unperturbed")
+  out = {}
+  with TrunkRenderer(size, camera) as renderer:
+    out["case4_gain150"] = render_video(case4, folder / "case4_gain150.mp4", fps=fps, renderer=renderer)
+    out["min_jerk_unperturbed"] = render_video(quiet, folder / "min_jerk_unperturbed.mp4", fps=fps,
+                                               renderer=renderer)
+  if stills:
+    out["case4_gain150_stills"] = render_stills(case4, folder / "case4_gain150_stills.png",
+                                                camera="side" if camera == "both" else camera)
   return out
 
 

@@ -8,7 +8,6 @@ import os
 import pathlib
 import subprocess
 import sys
-import types
 
 import numpy as np
 import pytest
@@ -243,14 +242,45 @@ def test_failed_render_leaves_no_file(tmp_path, side):
   assert list(tmp_path.iterdir()) == []
 
 
-def test_from_simulation_reads_a_result_by_field_names():
-  n = 5
-  result = types.SimpleNamespace(
-      times_s=np.linspace(0, 0.4, n), qpos=np.tile(_upright(), (n, 1)),
-      trajectory=types.SimpleNamespace(qpos=np.tile(_upright(), (n, 1))),
-      feedforward=np.full((n, 18), 0.1), feedback=np.full((n, 18), 0.05),
-      perturbation_nm=np.zeros((n, 3)), compression_n=np.full(n, 900.0),
-      config=types.SimpleNamespace(gain=150.0, delay_s=0.015, case="Case 4"))
-  inp = render.from_simulation(result)
-  np.testing.assert_allclose(inp.activations, 0.15)
-  assert inp.planned_qpos.shape == (n, 4) and inp.gain == 150 and inp.delay_s == 0.015 and inp.case == "Case 4"
+def test_from_simulation_of_the_paper_case4(side):
+  from mjtrunk import simulate
+  result = simulate.simulate(simulate.make_plan(), gain=150.0, delay_s=0.015,
+                             perturbations=(simulate.PAPER_PERTURBATION,), compute_stability=False)
+  inp = render.from_simulation(result, case="Case 4")
+  n = result.n_steps
+  assert inp.n_samples == n and inp.qpos.shape == (n, 4) and inp.activations.shape == (n, 18)
+  assert inp.gain == 150 and inp.delay_s == pytest.approx(0.015) and inp.case == "Case 4"
+  start, end = inp.perturbation_window_s()
+  assert start == pytest.approx(0.15, abs=1e-9) and end == pytest.approx(0.219, abs=1e-9)
+  assert inp.compression_n is not None and np.all(inp.compression_n > 0)
+  # The ghost is the plan: its flexion at the end is 60 deg.
+  from mjtrunk.model import quat_to_cardan
+  assert math.degrees(quat_to_cardan(inp.planned_qpos[-1])[0]) == pytest.approx(60.0, abs=0.1)
+  # Rendering during the perturbation shows the arrow: more red than just before it.
+  before, during = (next(render.render_frames(inp, side, times_s=[t])) for t in (0.10, 0.18))
+  def red(img):
+    return ((img[..., 0] > 150) & (img[..., 1] < 90) & (img[..., 2] < 90))[:side.scene_height].sum()
+  assert red(during) > red(before) + 30
+
+
+def test_doctor_reports_working_backend_and_fixes(capsys):
+  from mjtrunk.cli import main
+  from mjtrunk.cli import doctor_cmd
+  assert main(["doctor", "--json"]) == 0
+  report = json.loads(capsys.readouterr().out)
+  assert report["mujoco_gl"] == os.environ["MUJOCO_GL"] and report["active_backend_ok"]
+  assert report["mujoco_gl"] in report["working_backends"]
+  assert report["offscreen_buffer"] == "1920x1088"
+  for name, info in report["backends"].items():
+    assert info["ok"] or info["fix"] == doctor_cmd.FIXES[name]
+  assert "libosmesa6" in doctor_cmd.FIXES["osmesa"] and "libegl1" in doctor_cmd.FIXES["egl"]
+
+
+def test_mujoco_gl_default_never_overrides_the_user():
+  code = "import os, mjtrunk; print(os.environ['MUJOCO_GL'])"
+  env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+  assert subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                        cwd=REPO).stdout.strip() == "egl"
+  env["MUJOCO_GL"] = "osmesa"
+  assert subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                        cwd=REPO).stdout.strip() == "osmesa"

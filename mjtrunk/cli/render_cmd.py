@@ -9,10 +9,7 @@ of :meth:`mjtrunk.scenario.Scenario.variants`).
 
 from __future__ import annotations
 
-import dataclasses
-import importlib
 import math
-import sys
 
 from mjtrunk.cli import common
 from mjtrunk.errors import InputError
@@ -105,30 +102,36 @@ def planned_input(scn):
                      case=(_label(scn) + " (planned)").strip())
 
 
-def build_input(scn):
-  """What to render for a scenario: the simulated run when :mod:`mjtrunk.simulate` exists, else the plan.
+def simulated_input(scn):
+  """Plan and simulate a scenario with :mod:`mjtrunk.simulate`, as a :class:`mjtrunk.render.RenderInput`.
 
-  Hook: a module ``mjtrunk.simulate`` providing ``simulate_scenario(scenario)``
-  (a result readable by :func:`mjtrunk.render.from_simulation`) is used when
-  present; otherwise the planned movement is rendered and a note is printed.
+  Uses: movement (cost, start, target, duration), activation (stability, q),
+  reflex (enabled, gain, delay), perturbations and activation dynamics.
+  Decision: ``load`` and ``body`` are not applied here (the simulator builds
+  its own model); a scenario that sets them is refused rather than rendered
+  wrongly. Hook for issue 6: once a scenario runner exists, call it here.
   """
-  from mjtrunk import render
-  try:
-    simulate = importlib.import_module("mjtrunk.simulate")
-  except ModuleNotFoundError as e:
-    if e.name != "mjtrunk.simulate":
-      raise
-    simulate = None
-  runner = getattr(simulate, "simulate_scenario", None)
-  if runner is None or not scn["simulation.enabled"]:
-    if simulate is None or runner is None:
-      print("mjtrunk render: note: the closed-loop simulation is not available; rendering the planned "
-            "movement (no perturbation response)", file=sys.stderr)
+  from mjtrunk import render, scenario, simulate
+  if scn["load.mass_kg"] != 0 or scn["body.mass_kg"] != scenario.default()["body.mass_kg"]:
+    raise InputError("load/body: mjtrunk render does not simulate hand loads or body-mass scaling yet; "
+                     "remove [load] and [body] from the scenario")
+  plan = simulate.make_plan(scn["movement.cost"], target=tuple(math.radians(a) for a in scn["movement.target_deg"]),
+                            duration_s=scn["movement.duration_s"],
+                            start=tuple(math.radians(a) for a in scn["movement.start_deg"]),
+                            stability_constraint=scn["activation.stability"], q=scn["activation.q"])
+  perturbations = tuple(simulate.Perturbation(tuple(p["moment_nm"]), p["start_s"], p["duration_s"])
+                        for p in scn["perturbation"])
+  result = simulate.simulate(plan, reflex=scn["reflex.enabled"], gain=scn["reflex.gain"],
+                             delay_s=scn["reflex.delay_ms"] / 1000.0, perturbations=perturbations,
+                             activation_dynamics=scn["simulation.activation_dynamics"], compute_stability=False)
+  return render.from_simulation(result, case=_label(scn))
+
+
+def build_input(scn):
+  """What to render for a scenario: the closed-loop simulation, or the plan when ``simulation.enabled`` is false."""
+  if not scn["simulation.enabled"]:
     return planned_input(scn)
-  inp = render.from_simulation(runner(scn))
-  if not inp.case:
-    inp = dataclasses.replace(inp, case=_label(scn))
-  return inp
+  return simulated_input(scn)
 
 
 def run(args) -> int:
