@@ -34,6 +34,26 @@ inverse dynamics of the trunk (:class:`RigidTrunk`, checked against
 (:func:`mjtrunk.inverse.net_joint_torques`) and its cost value is the
 registered cost evaluated on them.
 
+Decisions (where the paper and the issue are silent):
+
+* Costs are evaluated on the time grid with the trapezoid rule; the peak
+  torque is the largest Euclidean norm ``||tau(t)||`` over the grid points
+  (frame-independent). ``min_peak_torque`` is solved in epigraph form
+  (``min s`` s.t. ``||tau(t)||^2 <= s`` at every grid time) by SLSQP with exact
+  Jacobians, started from the minimum-jerk quintic. The minimax is not
+  convex: for the paper's task SLSQP from c = 0 reaches 115.411 N m, while a
+  start at the min-energy optimum reaches another local minimum 0.07 % lower
+  (115.327 N m, and 3x slower); we keep the deterministic c = 0 start.
+* ``min_energy`` is solved as nonlinear least squares on ``sqrt(w_t) tau(t)``
+  (Levenberg-Marquardt), ``min_jerk`` as the exact linear least squares it is
+  on the grid (its grid optimum differs from c = 0 only by the trapezoid
+  rule's O(dt^2) bias, ~1e-6 rad at 1 ms).
+* Only the start and target postures are checked against the ball joint's
+  cone range (``jnt_range[., 1]``, total rotation angle); the optimizer does
+  not constrain the path in between.
+* Means and SDs in :func:`summarize` are time averages over [0, T]
+  (trapezoid rule), not sample averages.
+
 Signs in :func:`summarize`: the main axis is the unit vector ``u`` of
 ``target - start`` in Cardan-angle space; the main-axis angle is
 ``s(t) = (q(t) - q(0)) . u``. Velocities are magnitudes ``|ds/dt|``,
