@@ -192,6 +192,15 @@ def test_flat_observation_has_the_documented_sizes():
     e = env.load(task_name, environment_kwargs={"flat_observation": True})
     spec = e.observation_spec()
     assert list(spec) == ["observations"] and spec["observations"].shape == (size,)
+  # The documented layout (docs/env.md): proprioception first, then the task's keys.
+  flat = env.load("track", task_kwargs={"random": 2}, environment_kwargs={"flat_observation": True})
+  nested = env.load("track", task_kwargs={"random": 2})
+  f, n = flat.reset().observation["observations"], nested.reset().observation
+  assert list(n) == ["angles", "angular_velocity", "muscle_lengths", "muscle_velocities", "activations",
+                     "plan_offset", "plan_velocity_offset"]
+  np.testing.assert_array_equal(f[0:3], n["angles"])
+  np.testing.assert_array_equal(f[6:24], n["muscle_lengths"])
+  np.testing.assert_array_equal(f[60:63], n["plan_offset"])
 
 
 # --------------------------------------------------------------------------

@@ -27,23 +27,24 @@ activation). Out-of-range values are clamped by MuJoCo (``ctrlrange``).
 
 Observations
 ------------
-All observations are ``float64`` arrays. Proprioceptive entries (marked P)
-come from MuJoCo sensors and carry the task's ``proprioceptive_delay_s``
-(native sensor delays: ``mjData.history``); the others are current.
+All observations are ``float64`` arrays, in this order. Proprioceptive
+entries (P) come from MuJoCo sensors and carry the task's
+``proprioceptive_delay_s`` (native sensor delays kept in ``mjData.history``);
+the others are current.
 
-=================  =====  ======================================================  =======
-key                shape  meaning                                                 unit
-=================  =====  ======================================================  =======
-angles (P)         (3,)   Cardan angles: flexion, lateral bending, axial twist    rad
-angular_velocity   (3,)   trunk angular velocity in trunk axes (P)                rad/s
-muscle_lengths     (18,)  musculotendon lengths, action order (P)                 m
-muscle_velocities  (18,)  musculotendon velocities, + = lengthening (P)           m/s
-activations        (18,)  current activations (= last command without dynamics)   1
-plan_offset        (3,)   ``track``: planned Cardan angles now minus ``angles``   rad
-plan_velocity_...  (3,)   ``track``: ``plan_velocity_offset``, planned trunk      rad/s
-                          angular velocity now minus ``angular_velocity``
-target_error       (3,)   ``flex``: target angles minus ``angles``                rad
-=================  =====  ======================================================  =======
+====================  =====  ===================================================  =====
+key                   shape  meaning                                              unit
+====================  =====  ===================================================  =====
+angles                (3,)   P: Cardan angles (flexion, lateral bending, twist)   rad
+angular_velocity      (3,)   P: trunk angular velocity in trunk axes              rad/s
+muscle_lengths        (18,)  P: musculotendon lengths, action order               m
+muscle_velocities     (18,)  P: musculotendon velocities, + = lengthening         m/s
+activations           (18,)  current activations (= last command if no dynamics)  1
+plan_offset           (3,)   ``track``: planned Cardan angles now - ``angles``    rad
+plan_velocity_offset  (3,)   ``track``: planned trunk angular velocity now -      rad/s
+                             ``angular_velocity``
+target_error          (3,)   ``flex``: target Cardan angles - ``angles``          rad
+====================  =====  ===================================================  =====
 
 The planned state is observed relative to the sensed one (``planned angles =
 angles + plan_offset``), so that no observation element is constant (a
@@ -74,10 +75,12 @@ angular speed. Rewards use the true (undelayed) state.
 Task options (keyword arguments of the task functions, i.e. ``task_kwargs``):
 ``random`` (seed or ``RandomState``), ``time_limit`` (s),
 ``proprioceptive_delay_s`` (default 0: no delay; the paper's reflex delay is
-0.015), ``activation_dynamics`` (default False), ``initial_noise_rad``
+0.015; a whole number of 1 ms physics steps), ``activation_dynamics`` (default False), ``initial_noise_rad``
 (half-width of the uniform initial posture noise per angle), and per task:
-``track``: ``cost`` (``"min_jerk"`` default), ``target_rad``, ``duration_s``,
-``hold_s``; ``flex``: ``target_rad``; ``stabilize``:
+``track``: ``cost`` (a cost registered in :mod:`mjtrunk.trajectory`:
+``"min_jerk"`` default, ``"min_peak_torque"``, ``"min_energy"``), ``target_rad``,
+``duration_s`` (the hold lasts ``time_limit - duration_s``); ``flex``:
+``target_rad``; ``stabilize``:
 ``perturbation_range_nm`` (magnitude range, N m), ``perturbation_duration_s``,
 ``perturbation_onset_s`` (onset window, s), ``perturbation_direction``
 (``"sagittal"``: about the pelvis y axis, random sign; ``"horizontal"``:
@@ -92,9 +95,12 @@ Decisions (where the issue is silent):
   state's readings (as if the trunk had rested there): MuJoCo's reset would
   otherwise fill it with zeros (length 0 m, a zero quaternion).
 * The perturbation is applied as a world-frame pure moment on the trunk
-  (``xfrc_applied``) and switches on and off at control-step boundaries (the
-  task acts between control steps): onset and duration are rounded to the
-  control step.
+  (``xfrc_applied``) and switches only at control-step boundaries (a task
+  acts between control steps): it acts on the control steps that start in
+  ``[onset, onset + duration)`` (70 ms = 7 steps of 10 ms).
+* A delay of ``n`` physics steps is MuJoCo's ``delay = (n - 1/2) dt`` with
+  ``nsample = n`` and zero-order hold (see :func:`make_spec` for why), so a
+  sensor reads exactly the sample of ``n`` steps earlier.
 * ``muscle_forces`` and the L5/S1 reaction read MuJoCo's last computed
   acceleration stage (``actuator_force``, ``qacc``); after ``physics.step``
   with dm_control's default (legacy) stepping these lag the positions by one
