@@ -307,11 +307,19 @@ def _interp_rows(t_frames, values, t):
 
 
 def cardan_rates(angles, qvel) -> np.ndarray:
-  """Cardan-angle rates ``(n, 3)`` from angles ``(n, 3)`` and trunk-frame angular velocity ``(n, 3)``."""
-  angles = np.asarray(angles, float)
-  cols = [cardan_to_ball(angles, np.broadcast_to(e, angles.shape))[1] for e in np.eye(3)]
-  basis = np.stack(cols, -1)  # (n, 3, 3): qvel = basis @ rates
-  return np.linalg.solve(basis, np.asarray(qvel, float)[..., None])[..., 0]
+  """Cardan-angle rates ``(n, 3)`` from angles ``(n, 3)`` and trunk-frame angular velocity ``(n, 3)``.
+
+  Inverts ``omega = u1 flex' + u2 lat' + e_z twist'`` of
+  :func:`mjtrunk.model.cardan_to_ball`, with ``u1 = (s cos(lat), c cos(lat),
+  -sin(lat))``, ``u2 = (c, -s, 0)``, ``c, s = cos, sin(twist)``.
+  """
+  angles, w = np.asarray(angles, float), np.asarray(qvel, float)
+  lat, twist = angles[..., 1], angles[..., 2]
+  c, s = np.cos(twist), np.sin(twist)
+  flex_rate = (s * w[..., 0] + c * w[..., 1]) / np.cos(lat)
+  lat_rate = c * w[..., 0] - s * w[..., 1]
+  twist_rate = w[..., 2] + np.sin(lat) * flex_rate
+  return np.stack([flex_rate, lat_rate, twist_rate], -1)
 
 
 def _desired_kinematics(model, qpos, qvel) -> tuple[np.ndarray, np.ndarray]:
@@ -327,6 +335,28 @@ def _desired_kinematics(model, qpos, qvel) -> tuple[np.ndarray, np.ndarray]:
     lengths[k] = data.ten_length[tid]
     velocities[k] = data.ten_velocity[tid]
   return lengths, velocities
+
+
+def _planned_on_grid(plan: Plan, model, timestep_s: float, n: int):
+  """Planned angles, rates, qpos, qvel ``(n + 1, .)`` and muscle lengths/velocities ``(n, nu)`` on the step grid.
+
+  Cached on the plan object per ``(timestep_s, n)`` (a plan is immutable), so
+  sweeps over gain or delay pay for the planned kinematics once.
+  """
+  cache = plan.__dict__.setdefault("_grid_cache", {})
+  key = (float(timestep_s), int(n))
+  if key not in cache:
+    traj = plan.trajectory
+    t_abs = float(traj.times_s[0]) + np.arange(n + 1) * timestep_s
+    angles = _hermite(traj.times_s, traj.angles_rad, traj.rates_rad_s, t_abs)
+    rates = _hermite(traj.times_s, traj.rates_rad_s, traj.accelerations_rad_s2, t_abs)
+    qpos, qvel, _ = cardan_to_ball(angles, rates)
+    lengths, velocities = _desired_kinematics(model, qpos[:n], qvel[:n])
+    for a in (t_abs, angles, rates, qpos, qvel, lengths, velocities):
+      a.setflags(write=False)
+    cache.clear()  # keep one grid
+    cache[key] = (t_abs, angles, rates, qpos, qvel, lengths, velocities)
+  return cache[key]
 
 
 def simulate(plan: Plan, *, reflex: bool = True, gain: float | None = None, delay_s: float = 0.015,
@@ -373,13 +403,8 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float | None = None, dela
     raise InputError(f"duration_s: expected a positive duration in s, got {duration_s!r}")
   n = int(round(duration / timestep_s))
   k_idx = np.arange(n + 1)
-  t_rel = k_idx * timestep_s
-  t_abs = t0 + t_rel
-
-  # Planned kinematics on the step grid and desired values at delayed instants.
-  planned_angles = _hermite(traj.times_s, traj.angles_rad, traj.rates_rad_s, t_abs)
-  planned_rates = _hermite(traj.times_s, traj.rates_rad_s, traj.accelerations_rad_s2, t_abs)
-  p_qpos, p_qvel, _ = cardan_to_ball(planned_angles, planned_rates)
+  t_abs, planned_angles, planned_rates, p_qpos, p_qvel, lengths_d, velocities_d = _planned_on_grid(
+      plan, model, timestep_s, n)
   ff = np.clip(_interp_rows(traj.times_s, plan.feedforward, t_abs[:n] + FEEDFORWARD_OFFSET_STEPS * timestep_s),
                0.0, 1.0)
   ff = np.ascontiguousarray(ff)
@@ -388,7 +413,6 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float | None = None, dela
   tm_l0 = TrunkModel(model).l0_m
   use_reflex = bool(reflex)
   if use_reflex:
-    lengths_d, velocities_d = _desired_kinematics(model, p_qpos[:n], p_qvel[:n])
     src = np.maximum(k_idx[:n] - n_delay, 0)
     reflex_fn = spindle.Reflex(model, data, lengths_d[src], velocities_d[src], tm_l0, params)
   feedback = np.zeros((n, nu))
@@ -520,32 +544,45 @@ def _post_process(model, result: SimulationResult, loads: bool, stability: bool)
   actually produced, ``(qvel_k+1 - qvel_k) / dt`` (trunk frame); the
   perturbation is a pure moment and adds no force. ``lambda_min`` of the
   paper's first-order joint Hessian (:func:`mjtrunk.stability.hessian_terms`,
-  ``q = 4``) at the actual lengths, velocities and activations.
+  ``q = 4``) at the actual lengths and the tensions MuJoCo applied (so
+  activation dynamics and the force-velocity effect are included).
   """
   from mjtrunk import inverse
   from mjtrunk import stability as _stability
   tm = TrunkModel(model)
   d = tm.data
   n = result.n_steps
+  if n == 0:
+    return
   dt = result.settings["timestep_s"]
   mass = float(model.body_subtreemass[tm.trunk_id])
-  dw_all = np.diff(result.qvel, axis=0) / dt
+  zeros = np.zeros(model.nu)
+  rot = np.empty((n, 3, 3))
+  muscle_sum = np.empty((n, 3))  # world frame
+  com = None
   for k in range(n):
-    d.qpos[:], d.qvel[:] = result.qpos[k], result.qvel[k]
+    d.qpos[:] = result.qpos[k]
     mujoco.mj_fwdPosition(model, d)
+    rot[k] = d.xmat[tm.trunk_id].reshape(3, 3)
+    if com is None:  # COM of the rigid trunk subtree in the trunk frame
+      com = rot[k].T @ (d.subtree_com[tm.trunk_id] - d.xpos[tm.trunk_id])
     if loads:
-      rot = d.xmat[tm.trunk_id].reshape(3, 3)
-      c = rot.T @ (d.subtree_com[tm.trunk_id] - d.xpos[tm.trunk_id])
-      w, dw = result.qvel[k], dw_all[k]
-      a_com = np.cross(dw, c) + np.cross(w, np.cross(w, c))
       forces, _ = inverse.muscle_force_vectors(tm, result.muscle_force_n[k])
-      r = mass * a_com - (forces @ rot).sum(axis=0) - mass * (rot.T @ model.opt.gravity)
-      result.reaction_n[k] = (r[2], r[0], r[1])
+      muscle_sum[k] = forces.sum(axis=0)
     if stability:
-      mujoco.mj_fwdVelocity(model, d)
-      gain, bias = tm.force_gain_bias(d.actuator_length.copy(), d.actuator_velocity.copy())
-      terms = _stability.hessian_terms(tm, gain, bias)
-      result.stability_eigenvalue[k] = _stability.min_eigen(terms.hessian(result.activation[k]))[0]
+      # H is linear in tension: H = H_g + sum_i T_i (q / l_i) r_i r_i^T. With
+      # gain = 0 and bias = -T (the tension MuJoCo applied on this step),
+      # hessian_terms' constant part is exactly H at the applied forces.
+      terms = _stability.hessian_terms(tm, zeros, -result.muscle_force_n[k])
+      result.stability_eigenvalue[k] = _stability.min_eigen(terms.constant)[0]
+  if loads:
+    w = result.qvel[:n]
+    dw = np.diff(result.qvel, axis=0) / dt
+    c = np.broadcast_to(com, w.shape)
+    a_com = np.cross(dw, c) + np.cross(w, np.cross(w, c))
+    to_trunk = lambda v: np.einsum("kji,kj->ki", rot, v)  # noqa: E731  R^T v
+    r = mass * a_com - to_trunk(muscle_sum) - mass * to_trunk(np.broadcast_to(model.opt.gravity, w.shape))
+    result.reaction_n[:] = r[:, [2, 0, 1]]
 
 
 # --------------------------------------------------------------------------

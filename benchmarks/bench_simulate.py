@@ -1,0 +1,129 @@
+"""Closed-loop simulation speed vs MuJoCo's open-loop engine limit.
+
+Run: ``.venv/bin/python benchmarks/bench_simulate.py [--repeats N]``
+
+Side by side, interleaved, in one process, on the same compiled model (15 ms
+native sensor delays) and the same 1000 controls (the muscle commands the
+closed-loop run produced), from the same initial state:
+
+* ``rollout``: ``mujoco.rollout.Rollout(nthread=0).rollout`` open loop (C loop,
+  the engine limit);
+* ``python mj_step``: a Python loop of ``mj_step`` writing ``ctrl`` (open loop);
+* ``simulate loop``: :func:`mjtrunk.simulate.simulate` step loop alone (1 s at
+  1 kHz, reflex G_s = 150, 15 ms delay, paper perturbation): ``mj_step1`` ->
+  reflex -> ``mj_step2`` + recording;
+* ``simulate (no post)``: the whole call without loads/stability
+  post-processing (plan interpolation, loop, outputs), planned muscle
+  kinematics cached on the plan (as in a sweep); ``cold plan``: the same with
+  a fresh plan object, so the planned muscle lengths/velocities on the step
+  grid are computed too;
+* ``simulate (full)``: the whole call with L5/S1 reaction and lambda_min per step.
+
+Median of ``repeats`` timings each; ratios are to ``rollout``. Writes the table
+to ``benchmarks/results/simulate.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import pathlib
+import platform
+import statistics
+import time
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from mjtrunk import simulate as sim
+
+
+def main() -> int:
+  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  parser.add_argument("--repeats", type=int, default=15)
+  args = parser.parse_args()
+
+  plan = sim.make_plan()
+  kwargs = dict(gain=150.0, delay_s=0.015, perturbations=[sim.PAPER_PERTURBATION])
+  # Controls: the commands of the closed-loop reflex run without perturbation
+  # (rollout has no per-step external force), so the open-loop replay must
+  # reproduce that run exactly.
+  ref = sim.simulate(plan, compute_loads=False, compute_stability=False, gain=150.0, delay_s=0.015)
+  model = sim.model_for(0.015)
+  n = ref.n_steps
+  controls = np.ascontiguousarray(ref.total_activation[None])  # (1, n, nu)
+
+  # Same initial state as simulate (including the sensor history).
+  data = mujoco.MjData(model)
+  data.qpos[:] = plan.trajectory.qpos[0]
+  data.qvel[:] = plan.trajectory.qvel[0]
+  mujoco.mj_forward(model, data)
+  from mjtrunk import spindle
+  spindle.reset_history(model, data)
+  spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+  state0 = np.empty((1, mujoco.mj_stateSize(model, spec)))
+  mujoco.mj_getState(model, data, state0[0], spec)
+  roller = rollout.Rollout(nthread=0)
+  out_state = np.empty((1, n, state0.shape[1]))
+  out_sensor = np.empty((1, n, model.nsensordata))
+
+  def run_rollout():
+    roller.rollout(model, data, state0, controls, state=out_state, sensordata=out_sensor)
+
+  step_data = mujoco.MjData(model)
+
+  def run_python_step():
+    mujoco.mj_setState(model, step_data, state0[0], spec)
+    ctrl = step_data.ctrl
+    for k in range(n):
+      ctrl[:] = controls[0, k]
+      mujoco.mj_step(model, step_data)
+
+  timings = {"rollout": [], "python mj_step": [], "simulate loop": [], "simulate (no post)": [],
+             "simulate (no post, cold plan)": [], "simulate (full)": []}
+  for _ in range(args.repeats):
+    t = time.perf_counter(); run_rollout(); timings["rollout"].append(time.perf_counter() - t)
+    t = time.perf_counter(); run_python_step(); timings["python mj_step"].append(time.perf_counter() - t)
+    t = time.perf_counter()
+    r = sim.simulate(plan, compute_loads=False, compute_stability=False, **kwargs)
+    timings["simulate (no post)"].append(time.perf_counter() - t)
+    timings["simulate loop"].append(r.loop_wall_time_s)
+    cold = sim.Plan(plan.trajectory, plan.feedforward)  # no cached planned kinematics
+    t = time.perf_counter()
+    sim.simulate(cold, compute_loads=False, compute_stability=False, **kwargs)
+    timings["simulate (no post, cold plan)"].append(time.perf_counter() - t)
+    if len(timings["simulate (full)"]) < max(3, args.repeats // 5):
+      t = time.perf_counter()
+      sim.simulate(plan, **kwargs)
+      timings["simulate (full)"].append(time.perf_counter() - t)
+
+  # The open-loop replay reproduces the closed-loop run (same engine, same controls).
+  final_qpos = out_state[0, -1, 1:1 + model.nq]
+  replay_error = float(np.max(np.abs(final_qpos - ref.qpos[-1])))
+
+  med = {k: statistics.median(v) for k, v in timings.items()}
+  base = med["rollout"]
+  simulated = n * model.opt.timestep
+  lines = [f"# Closed-loop simulation speed ({datetime.date.today().isoformat()}, {platform.machine()}, "
+           f"{platform.processor() or platform.platform()}, mujoco {mujoco.__version__})", "",
+           f"1 s at 1 kHz ({n} steps), reflex G_s = 150, 15 ms native delay, paper perturbation; "
+           f"median of {args.repeats} interleaved runs (full: {len(timings['simulate (full)'])}).", "",
+           "| run | wall time (ms) | per step (us) | ratio to rollout | real-time factor |",
+           "|---|---|---|---|---|"]
+  for name, t in med.items():
+    lines.append(f"| {name} | {t * 1e3:.2f} | {t / n * 1e6:.2f} | {t / base:.2f} | {simulated / t:.0f} |")
+  lines += ["", f"Open-loop rollout replay of the unperturbed closed-loop run's commands: max |qpos| "
+            f"difference at the end {replay_error:.2e} (0 = the same engine path).",
+            f"Requirement: simulate loop <= 3x rollout: {'met' if med['simulate loop'] <= 3 * base else 'NOT met'} "
+            f"({med['simulate loop'] / base:.2f}x)."]
+  text = "\n".join(lines) + "\n"
+  print(text)
+  out = pathlib.Path(__file__).parent / "results" / "simulate.md"
+  out.parent.mkdir(parents=True, exist_ok=True)
+  out.write_text(text)
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())
