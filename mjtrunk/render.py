@@ -369,7 +369,7 @@ class _Caption:
     # Shrink the font until the longest line fits left of the colour bar.
     size = self.font_size
     texts = [sep.join(t for t, _ in line) for line in lines]
-    while size > 6 and texts and max(self._font(size).getlength(t) for t in texts) > self.text_width:
+    while size > 7 and texts and max(self._font(size).getlength(t) for t in texts) > self.text_width:
       size -= 1
     font = self._font(size)
     for i, line in enumerate(lines):
@@ -551,21 +551,30 @@ def _nearest(times: np.ndarray, t: np.ndarray) -> np.ndarray:
 _WHITE, _RED, _GREY, _CYAN = (235, 235, 235), (255, 90, 70), (150, 150, 150), (110, 215, 255)
 
 
-def _caption_lines(inp: RenderInput, k: int, t: float) -> list[list[Segment]]:
+COMPACT_CAPTION_WIDTH = 400
+"""Frames narrower than this (pixels) get short caption labels."""
+
+
+def _caption_lines(inp: RenderInput, k: int, t: float, compact: bool = False) -> list[list[Segment]]:
+  """Caption text of input sample ``k`` shown at time ``t``; ``compact``: short labels for narrow frames."""
   head: list[Segment] = [(f"t = {t - inp.times_s[0]:5.3f} s", _WHITE)]
-  if inp.case:
+  if inp.case and not compact:
     head.append((inp.case, _WHITE))
   if inp.gain is not None:
-    head.append((f"G_s = {inp.gain:g}", _WHITE))
+    head.append((f"G_s = {inp.gain:g}" if not compact else f"G_s {inp.gain:g}", _WHITE))
   if inp.delay_s is not None:
-    head.append((f"delay = {inp.delay_s * 1e3:g} ms", _WHITE))
+    head.append((f"delay = {inp.delay_s * 1e3:g} ms" if not compact else f"{inp.delay_s * 1e3:g} ms", _WHITE))
   second: list[Segment] = []
   if inp.compression_n is not None:
-    second.append((f"L5/S1 compression {inp.compression_n[k]:5.0f} N", _WHITE))
+    label = "L5/S1 compression" if not compact else "L5/S1"
+    second.append((f"{label} {inp.compression_n[k]:5.0f} N", _WHITE))
   if inp.perturbation_nm is not None:
     moment = float(np.linalg.norm(inp.perturbation_nm[k]))
-    second.append((f"perturbation {moment:.0f} N m", _RED) if moment > 0 else ("no perturbation", _GREY))
-  if inp.planned_qpos is not None:
+    if moment > 0:
+      second.append((f"perturbation {moment:.0f} N m" if not compact else f"push {moment:.0f} N m", _RED))
+    elif not compact:
+      second.append(("no perturbation", _GREY))
+  if inp.planned_qpos is not None and not compact:
     second.append(("cyan ghost = plan", _CYAN))
   return [head, second] if second else [head]
 
@@ -579,6 +588,7 @@ def render_frames(inp: RenderInput, renderer: TrunkRenderer, *, fps: float = 30.
     raise InputError(f"activations: expected {renderer.n_muscles} muscles, got {inp.activations.shape[1]}")
   t_all = frame_times(inp, fps) if times_s is None else np.atleast_1d(np.asarray(times_s, dtype=float))
   idx = _nearest(inp.times_s, t_all)
+  compact = renderer.width < COMPACT_CAPTION_WIDTH
   scale = None
   if inp.perturbation_nm is not None:
     scale = float(np.max(np.linalg.norm(inp.perturbation_nm, axis=1)))
@@ -588,7 +598,7 @@ def render_frames(inp: RenderInput, renderer: TrunkRenderer, *, fps: float = 30.
         planned_qpos=None if inp.planned_qpos is None else inp.planned_qpos[k],
         activations=None if inp.activations is None else inp.activations[k],
         perturbation_nm=None if inp.perturbation_nm is None else inp.perturbation_nm[k],
-        perturbation_scale_nm=scale, caption=_caption_lines(inp, k, float(t)))
+        perturbation_scale_nm=scale, caption=_caption_lines(inp, k, float(t), compact))
 
 
 def _atomic_target(out: str | os.PathLike, suffix: str) -> tuple[pathlib.Path, pathlib.Path]:
@@ -670,14 +680,21 @@ def read_video(path: str | os.PathLike) -> np.ndarray:
 def still_times(inp: RenderInput, n: int = 6) -> np.ndarray:
   """Default times of a strip of ``n`` stills, s.
 
-  Decision: with a perturbation, evenly from 0.1 s before its onset to 0.5 s
-  after its end (clipped to the movement); otherwise evenly over the movement.
+  Decision: with a perturbation acting on ``[t_on, t_off]`` (its first and
+  last non-zero sample), the strip shows 50 ms before the onset, the middle of
+  the perturbation, then ``n - 2`` stills evenly spaced over the 0.5 s after
+  ``t_off`` (the response); times are clipped to the movement. Without a
+  perturbation, ``n`` stills evenly over the movement.
   """
   t0, t1 = float(inp.times_s[0]), float(inp.times_s[-1])
   window = inp.perturbation_window_s()
-  if window is not None:
-    t0, t1 = max(t0, window[0] - 0.1), min(t1, window[1] + 0.5)
-  return np.linspace(t0, t1, n)
+  if window is None:
+    return np.linspace(t0, t1, n)
+  on, off = window
+  times = [0.5 * (on + off)] if n == 1 else [on - 0.05, 0.5 * (on + off)]
+  if n > 2:
+    times += list(np.linspace(off, off + 0.5, n - 1)[1:])
+  return np.clip(np.asarray(times), t0, t1)
 
 
 def render_stills(inp: RenderInput, out: str | os.PathLike, *, times_s=None, n: int = 6,

@@ -180,8 +180,10 @@ def test_stills_strip_png(tmp_path):
   pert = np.zeros((n, 3))
   pert[(inp.times_s >= 0.15) & (inp.times_s < 0.22), 1] = 30.0
   inp = render.RenderInput(inp.times_s, inp.qpos, perturbation_nm=pert, case="Case 4", gain=150, delay_s=0.015)
-  # Window: 0.1 s before onset (0.15 s) to 0.5 s after the last active sample (0.21 s).
-  np.testing.assert_allclose(render.still_times(inp, 3), [0.05, 0.38, 0.71], atol=1e-9)
+  # Onset 0.15 s, last active sample 0.21 s: before, during, then the response after it.
+  np.testing.assert_allclose(render.still_times(inp, 3), [0.10, 0.18, 0.71], atol=1e-9)
+  np.testing.assert_allclose(render.still_times(inp, 4), [0.10, 0.18, 0.46, 0.71], atol=1e-9)
+  np.testing.assert_allclose(render.still_times(render.min_jerk_flexion(), 3), [0.0, 0.5, 1.0], atol=1e-9)
   out = render.render_stills(inp, tmp_path / "stills.png", n=3, size=(160, 120))
   image = np.asarray(Image.open(out))
   assert image.shape == (120, 480, 3)
@@ -284,3 +286,20 @@ def test_mujoco_gl_default_never_overrides_the_user():
   env["MUJOCO_GL"] = "osmesa"
   assert subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                         cwd=REPO).stdout.strip() == "osmesa"
+
+
+def test_cli_options_map_onto_the_scenario():
+  from mjtrunk.cli import build_parser, render_cmd
+  parser = build_parser()
+  args = parser.parse_args(["render", str(REPO / "examples" / "case4_gain.toml"), "--variant", "2",
+                            "--delay-ms", "30", "--perturb-start", "0.2", "--out", "x.mp4"])
+  scn = render_cmd.scenario_from_args(args)
+  assert scn["reflex.gain"] == 150 and scn["reflex.delay_ms"] == 30
+  assert scn["perturbation"] == [{"moment_nm": [0.0, 30.0, 0.0], "start_s": 0.2, "duration_s": 0.07}]
+  args = parser.parse_args(["render", "--perturb-flexion-nm", "-20", "--no-reflex", "--cost", "min_energy",
+                            "--out", "x.mp4"])
+  scn = render_cmd.scenario_from_args(args)
+  assert not scn["reflex.enabled"] and scn["movement.cost"] == "min_energy"
+  assert scn["perturbation"] == [{"moment_nm": [0.0, -20.0, 0.0], "start_s": 0.15, "duration_s": 0.07}]
+  with pytest.raises(InputError, match="variant"):
+    render_cmd.scenario_from_args(parser.parse_args(["render", "--variant", "3", "--out", "x.mp4"]))

@@ -150,7 +150,8 @@ def run(args) -> int:
     out = render.render_video(inp, args.out, fps=fps, renderer=renderer, progress=args.progress)
     summary = render.describe(out, inp, fps=fps, renderer_size=size, camera=camera)
     if args.stills:
-      stills_size = (max(render.MIN_SIZE[0], size[0] // 2 // 2 * 2), max(render.MIN_SIZE[1], size[1] // 2 // 2 * 2))
+      # Decision: stills are half the video size (per view), at least 320x240 so the caption stays legible.
+      stills_size = (max(320, size[0] // 4 * 2), max(240, size[1] // 4 * 2))
       summary["stills"] = str(render.render_stills(inp, args.stills, n=args.n_stills, size=stills_size,
                                                    camera="side" if camera == "both" else camera))
   finally:
