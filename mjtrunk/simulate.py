@@ -45,6 +45,27 @@ Decisions:
   * ``realtime_factor`` = simulated time / wall time of the step loop alone
     (post-processing of loads and stability excluded; ``wall_time_s`` holds
     both).
+
+What the model shows (2026-12-13; spindle constants calibrated once, see
+:mod:`mjtrunk.spindle`; RMS flexion-angle error over the 1 s run, rad):
+
+  Case 4 (15 ms):  G_s = 0: 0.181 (final +0.331: the trunk keeps falling
+  forward), 100: 0.00206, 150: 0.00173, 200: 0.00204, 600: 0.00501.
+  Case 5 (G_s = 150): 0 ms: 0.00119, 15 ms: 0.00173, 30 ms: 0.0793 (growing
+  oscillation, final -0.198); 45 ms: 0.051, 50 ms: 0.046, 60 ms: 0.129.
+
+  As in the paper: without spindles an error remains (here it grows, the
+  plant being an unstable inverted pendulum); gains above ~150 make the error
+  larger (600 gives 2.9x the error of 150); longer delay gives larger error
+  (0 < 15 << 30 ms; not strictly monotonic beyond 30 ms). The 150 optimum is
+  the calibration target, not a prediction. Differences: the velocity term
+  ``|de|**0.3`` has unbounded slope at zero, so the reflex also reacts to the
+  tiny tracking errors of the unperturbed run: at G_s = 150 / 15 ms without
+  perturbation the feedback saturates (0.35) in bursts and the RMS error is
+  0.0023 rad (vs 0.0002 without reflex); with G_s = 600 the velocity error
+  reaches 0.18 rad/s before the perturbation. With first-order activation
+  dynamics the direct-activation feed-forward lags: 0.18 rad final error
+  without reflex and no perturbation.
 """
 
 from __future__ import annotations

@@ -179,3 +179,23 @@ def test_cli_json_and_csv(tmp_path, capsys):
   assert lines[0].startswith("time_s,flexion_rad") and len(lines) == 1001
   assert main(["simulate", "--delay-ms", "-5"]) == 2
   assert "--delay-ms" in capsys.readouterr().err
+
+
+def test_half_millisecond_step_tracks_and_keeps_the_delay(plan):
+  r = sim.simulate(plan, reflex=False, timestep_s=0.0005, **FAST)
+  assert r.n_steps == 2000 and abs(r.angle_error_rad[-1]) < 0.01
+  p = sim.simulate(plan, timestep_s=0.0005, delay_s=0.015, perturbations=[sim.PAPER_PERTURBATION], **FAST)
+  assert p.settings["delay_s"] == pytest.approx(0.015) and not p.diverged
+
+
+def test_figures_6_and_7(plan):
+  from mjtrunk.report import simulation_figures as figs
+  c4 = sim.case4(plan, gains=(0.0, 150.0), **FAST)
+  c5 = sim.case5(plan, delays_s=(0.0, 0.03), **FAST)
+  f6 = figs.figure_gain_sweep(c4)
+  f7 = figs.figure_delay_sweep(c5)
+  assert len(f6.axes) == 2 and len(f6.axes[0].lines) == 2 + 1  # one per gain + zero line
+  np.testing.assert_allclose(f6.axes[0].lines[1].get_ydata(), np.degrees(c4.results[1].angle_error_rad))
+  assert len(f7.axes) == 1 and len(f7.axes[0].lines) == 2 + 1
+  with pytest.raises(InputError, match="sweep"):
+    figs.figure_gain_sweep(c5)
