@@ -298,6 +298,17 @@ def test_proprioceptive_delay_uses_native_sensor_delays_and_resets_with_the_epis
     assert np.abs(true_angles[-1] - true_angles[0]).max() > 1e-4  # the trunk did move
 
 
+def test_physics_copy_keeps_the_delay_history():
+  e = env.load("stabilize", task_kwargs={"random": 0, "proprioceptive_delay_s": 0.015})
+  e.reset()
+  for _ in range(5):
+    e.step(np.full(18, 0.2))
+  copy = e.physics.copy()
+  np.testing.assert_array_equal(copy.data.history, e.physics.data.history)
+  np.testing.assert_array_equal(copy.sensed_muscle_lengths(), e.physics.sensed_muscle_lengths())
+  assert np.abs(copy.sensed_angles() - copy.trunk_angles()).max() > 1e-6  # still 15 ms behind
+
+
 def test_delay_must_be_a_whole_number_of_physics_steps():
   with pytest.raises(InputError, match="proprioceptive_delay_s"):
     env.load("flex", task_kwargs={"proprioceptive_delay_s": 0.0155})

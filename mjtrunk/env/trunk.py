@@ -259,10 +259,18 @@ class Physics(dm_mujoco.Physics):
   _mjtrunk_index: _Index | None = None
   _mjtrunk_models = None
 
+  _mjtrunk_reloading = False
+
   def _reload_from_data(self, data):
-    super()._reload_from_data(data)
+    # dm_control calls after_reset() from here (copy(), reload_from_xml_*):
+    # the delay history of the copied data must then be kept, not refilled.
     self._mjtrunk_index = None
     self._mjtrunk_models = None
+    self._mjtrunk_reloading = True
+    try:
+      super()._reload_from_data(data)
+    finally:
+      self._mjtrunk_reloading = False
 
   @property
   def index(self) -> _Index:
@@ -388,7 +396,7 @@ class Physics(dm_mujoco.Physics):
     """
     super().after_reset()
     idx = self.index
-    if not len(idx.delayed):
+    if self._mjtrunk_reloading or not len(idx.delayed):
       return
     m, d = self.model.ptr, self.data.ptr
     current = {idx.quat_sensor: d.qpos[0:4], idx.angvel_sensor: d.qvel[0:3]}
