@@ -25,7 +25,7 @@ import numpy as np
 
 from mjtrunk import simulate, spindle
 
-KV_GRID = (0.0, 0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0)
+KV_GRID = (0.0, 0.001, 0.0015, 0.002, 0.0025, 0.003, 0.004, 0.005, 0.007, 0.01, 0.03, 0.1, 0.3, 1.0)
 G_GRID = tuple(np.geomspace(0.01, 1000.0, 26))
 TARGET_GAIN = 150.0
 DELAY_S = 0.015
