@@ -28,10 +28,11 @@ Stability by eigenvector cutting planes: solve the QP; if
 below ``eps`` and add the linear cut ``v^T H(a) v >= eps + tol``; re-solve; repeat until
 ``lambda_min >= eps`` (Decision: cuts aim at ``eps + tol`` and acceptance is at
 ``eps``, so an accepted frame satisfies ``lambda_min >= eps`` exactly and its
-cost lies between the exact SDP optima for ``eps`` and ``eps + tol``). The
-binding cuts of the previous (constrained) frame seed the next one (every cut
-``v^T H v >= c`` is implied by ``H >= c I``, so seeding never excludes the
-exact solution). After ``max_cuts`` cuts without convergence the frame is
+cost lies between the exact SDP optima for ``eps`` and ``eps + tol``). With
+``seed_cuts=True`` the binding cuts of the previous frame seed the next one
+(every cut ``v^T H v >= c`` is implied by ``H >= c I``, so seeding never
+excludes the exact solution; off by default, see ``static_optimization``).
+After ``max_cuts`` cuts without convergence the frame is
 solved exactly as an SDP (Clarabel's PSD cone) and flagged.
 
 Infeasible frames are never clipped silently: they are listed in
@@ -57,7 +58,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from ctypes import c_int
 from typing import Sequence
 
 import daqp
@@ -74,6 +74,10 @@ DEFAULT_SOLVER = "daqp"
 DEFAULT_CUT_TOLERANCE_NM_RAD = 0.1
 """Cut target above eps, N m/rad (0.08% of m g h); see the module doc."""
 DEFAULT_MAX_CUTS = 30
+ACTIVE_SLACK_NM_RAD = 1e-6
+"""A cut with slack at most this at the solution is binding: the stability constraint is active."""
+DEGENERATE_REL = 1e-6
+"""Eigenvalues closer than this (relative) share an eigenspace for the choice of cut directions."""
 MAX_SEED_CUTS = 4
 """Cuts carried to the next frame: the previous frame's binding cuts (slack <= tol), at most this many."""
 RESERVE_TORQUE_WEIGHT = 1e6
@@ -123,13 +127,16 @@ class ActivationResult:
     stiffness_flexion_nm_rad: ``(n_frames,)`` achieved muscle stiffness about the flexion axis.
     required_stiffness_flexion_nm_rad: ``(n_frames,)`` ``-H_g,yy + eps`` (see :mod:`mjtrunk.stability`).
     n_cuts: ``(n_frames,)`` stability cuts in the final QP (seeded + new).
-    stability_active: ``(n_frames,)`` bool: the minimum-effort solution alone was unstable.
+    stability_active: ``(n_frames,)`` bool: the stability constraint is active (a cut
+      binds at the solution, slack <= ``ACTIVE_SLACK_NM_RAD``; or the frame needed
+      the exact SDP or was stability-infeasible).
     infeasible: list of :class:`InfeasibleFrame`.
     reserve_torques_nm: ``(n_frames, 3)`` reserve torque used (zeros without reserves).
     reserve_stiffness_nm_rad: ``(n_frames,)`` reserve stiffness used.
     sdp_fallback: ``(n_frames,)`` bool: the cut cap was hit and the exact SDP was used.
-    solve_time_s: ``(n_frames,)`` optimisation time per frame (QP solves and cuts;
-      MuJoCo kinematics and gain/bias excluded), s.
+    solve_time_s: ``(n_frames,)`` optimisation time per frame (QP solves, cuts, and on
+      infeasible frames the best-effort least squares / SDP; MuJoCo kinematics,
+      gain/bias and Hessian terms excluded), s.
     setup_time_s: ``(n_frames,)`` per-frame kinematics, gain/bias and matrix build time, s.
     settings: ``q``, ``stability``, ``epsilon_nm_rad``, ``cut_tolerance_nm_rad``,
       ``max_cuts``, ``solver``, ``fast_path``, ``stiffness_model``, ``reserve_torques``, ``loads``.
@@ -200,7 +207,7 @@ def frame_problem(model: TrunkModel, qpos, qvel, torque, q: float = stability.DE
   gain, bias = model.force_gain_bias(d.actuator_length.copy(), d.actuator_velocity.copy())
   terms = stability.hessian_terms(model, gain, bias, q, stiffness_model, loads)
   moment = terms.moment
-  a_eq = moment.T * gain
+  a_eq = np.ascontiguousarray(moment.T * gain)
   b_eq = np.asarray(torque, dtype=float) - moment.T @ bias
   return FrameProblem(a_eq, b_eq, gain, bias, terms)
 
@@ -227,51 +234,92 @@ class _QP:
     self.f = np.zeros(self.nx)
     self.lb = np.r_[np.zeros(self.nm), np.full(self.nr, -_INF), np.zeros(self.ns)]
     self.ub = np.r_[np.ones(self.nm), np.full(self.nr, _INF), np.full(self.ns, _INF)]
-    self.sense_bounds = None  # warm start (DAQP active set of the bounds)
-    self.x_prev = None
+    self._models: dict[int, "daqp.Model"] = {}  # DAQP workspaces by number of cuts (fast path)
+    self._bufs: dict[int, tuple] = {}
+    self.iterations = 0
+    self.x_prev = None  # warm start of the qpsolvers path
 
   def rows(self, fp: FrameProblem, cuts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Equality rows and cut rows ``lo <= G x``."""
-    a = np.zeros((3, self.nx))
-    a[:, :self.nm] = fp.a_eq
+    """Equality rows ``(3, nx)`` and cut rows ``lo <= G x``, ``G (n_cuts, nx)``."""
     if self.nr:
+      a = np.zeros((3, self.nx))
+      a[:, :self.nm] = fp.a_eq
       a[:, self.nm:self.nm + 3] = np.eye(3)
-    g = np.zeros((len(cuts), self.nx))
-    lo = np.empty(len(cuts))
-    for j, (w, c) in enumerate(cuts):
-      g[j, :self.nm] = w
+    elif self.ns:
+      a = np.zeros((3, self.nx))
+      a[:, :self.nm] = fp.a_eq
+    else:
+      a = fp.a_eq
+    if not cuts:
+      return a, np.zeros((0, self.nx)), np.zeros(0)
+    w = np.array([c[0] for c in cuts])
+    lo = np.array([c[1] for c in cuts])
+    if self.nx > self.nm:
+      g = np.zeros((len(cuts), self.nx))
+      g[:, :self.nm] = w
       if self.ns:
-        g[j, -1] = 1.0
-      lo[j] = c
+        g[:, -1] = 1.0
+    else:
+      g = w
     return a, g, lo
 
   def solve(self, fp: FrameProblem, cuts: list) -> np.ndarray | None:
     """Solve with cuts ``[(w, lo)]`` meaning ``w . a (+ s) >= lo``; None if infeasible."""
-    a, g, lo = self.rows(fp, cuts)
     if self.fast:
-      return self._solve_daqp(a, fp.b_eq, g, lo)
+      return self._solve_daqp(fp, cuts)
+    a, g, lo = self.rows(fp, cuts)
     return self._solve_qpsolvers(a, fp.b_eq, g, lo)
 
-  def _solve_daqp(self, a, b, g, lo):
-    nc = g.shape[0]
-    a_tot = np.vstack([a, g]) if nc else a
-    bu = np.concatenate([self.ub, b, np.full(nc, _INF)])
-    bl = np.concatenate([self.lb, b, lo])
-    sense = np.zeros(self.nx + 3 + nc, dtype=c_int)
-    sense[self.nx:self.nx + 3] = 5
-    if self.sense_bounds is not None:
-      sense[:self.nx] = self.sense_bounds
-    x, _, exitflag, info = daqp.solve(self.p, self.f, a_tot, bu, bl, sense, **self.options)
-    if exitflag <= 0 and self.sense_bounds is not None:  # a stale active set: retry cold
-      sense[:self.nx] = 0
-      x, _, exitflag, info = daqp.solve(self.p, self.f, a_tot, bu, bl, sense, **self.options)
+  def _buffers(self, nc: int):
+    """Preallocated ``(bupper, blower, sense)`` for ``nc`` cuts (bounds and cut upper limits filled)."""
+    buf = self._bufs.get(nc)
+    if buf is None:
+      m = self.nx + 3 + nc
+      bu, bl = np.full(m, _INF), np.full(m, -_INF)
+      bu[:self.nx], bl[:self.nx] = self.ub, self.lb
+      sense = np.zeros(m, dtype=np.intc)
+      sense[self.nx:self.nx + 3] = 5
+      buf = self._bufs[nc] = (bu, bl, sense)
+    return buf
+
+  def _solve_daqp(self, fp: FrameProblem, cuts: list):
+    nc, nx = len(cuts), self.nx
+    if nc == 0 and self.nr == 0:
+      a_tot = fp.a_eq  # (3, 18), C-contiguous
+    else:
+      a, g, lo = self.rows(fp, cuts)
+      a_tot = np.vstack([a, g]) if nc else a
+    bu, bl, sense = self._buffers(nc)
+    bu[nx:nx + 3] = fp.b_eq
+    bl[nx:nx + 3] = fp.b_eq
+    if nc:
+      bl[nx + 3:] = lo
+    # A persistent DAQP workspace per number of cuts: ``update`` keeps the
+    # previous solve's working set, which is the warm start along the trajectory.
+    mdl = self._models.get(nc)
+    if mdl is None:
+      mdl = self._models[nc] = self._new_model(a_tot, bu, bl, sense)
+    else:
+      mdl.update(A=a_tot, bupper=bu, blower=bl)
+    x, _, exitflag, info = mdl.solve()
+    if exitflag <= 0:  # possibly a stale working set: retry from a cold workspace
+      mdl = self._models[nc] = self._new_model(a_tot, bu, bl, sense)
+      x, _, exitflag, info = mdl.solve()
+    self.iterations += int(info["iterations"])
     if exitflag == -1:
       return None
     if exitflag <= 0:
       raise NumericalError(f"DAQP failed with exit flag {exitflag}")
-    lam = info["lam"][:self.nx]
-    self.sense_bounds = np.where(lam < 0, 3, np.where(lam > 0, 1, 0)).astype(c_int)
-    return np.asarray(x)
+    return np.array(x)
+
+  def _new_model(self, a_tot, bu, bl, sense):
+    mdl = daqp.Model()
+    mdl.setup(self.p, self.f, a_tot, bu, bl, sense)
+    if self.options:
+      settings = mdl.settings
+      settings.update(self.options)
+      mdl.settings = settings
+    return mdl
 
   def _solve_qpsolvers(self, a, b, g, lo):
     problem = qpsolvers.Problem(self.p, self.f, G=-g if g.shape[0] else None, h=-lo if g.shape[0] else None,
@@ -368,7 +416,7 @@ def static_optimization(model: TrunkModel, trajectory, *, stability_constraint: 
                         max_cuts: int = DEFAULT_MAX_CUTS, solver: str = DEFAULT_SOLVER, fast_path: bool = True,
                         solver_options: dict | None = None, stiffness_model: str = "first_order",
                         loads: Sequence[stability.Load] = (), reserve_torques: bool = False,
-                        seed_cuts: bool = True, external_torques_nm=None) -> ActivationResult:
+                        seed_cuts: bool = False, external_torques_nm=None) -> ActivationResult:
   """Muscle activations that deliver a trajectory's net torque (see the module doc).
 
   Args:
@@ -386,7 +434,11 @@ def static_optimization(model: TrunkModel, trajectory, *, stability_constraint: 
     loads: held masses (their gravity enters ``H``; their moment must already be
       in the trajectory's torques, e.g. via ``external_torques_nm``).
     reserve_torques: add penalised reserve torques (and reserve stiffness).
-    seed_cuts: seed each constrained frame with the previous frame's cut directions.
+    seed_cuts: start each frame from the previous frame's binding cut directions
+      (about 2x faster with stability; Decision: off by default, because near
+      the capacity limit the seeded relaxation stops at a different point of
+      the [SDP(eps), SDP(eps + tol)] bracket -- measured left/right asymmetry up
+      to 0.15 in activation at t = 0.81 s of the paper's task, vs 6e-11 unseeded).
     external_torques_nm: optional ``(n_frames, 3)`` generalized force of external
       loads, N m (subtracted from the required torque, as in ``net_joint_torques``).
 
@@ -434,60 +486,61 @@ def static_optimization(model: TrunkModel, trajectory, *, stability_constraint: 
     t1 = time.perf_counter()
     terms = fp.terms
     kind = None
-    # Phase 1: muscles only. Reserves enter only where the muscles cannot do it
-    # (two-phase, so feasible frames are untouched by the reserve penalty).
     use_rho = False
     qp = engine(False, False)
-    x = qp.solve(fp, [])
-    if x is None and reserve_torques:
-      use_rho = True
-      qp = engine(True, False)
+    # Start from the previous frame's binding cuts when there are any (they
+    # usually are the answer); else, or if the seeded QP is infeasible, from
+    # the plain QP. Reserves enter only where the muscles cannot do it
+    # (two-phase, so feasible frames are untouched by the reserve penalty).
+    dirs = list(seeds) if (stability_constraint and seed_cuts) else []
+    cuts = [_cut(terms, d, eps_cut) for d in dirs]
+    x = qp.solve(fp, cuts) if cuts else None
+    if x is None:
+      dirs, cuts = [], []
       x = qp.solve(fp, [])
+      if x is None and reserve_torques:
+        use_rho = True
+        qp = engine(True, False)
+        x = qp.solve(fp, [])
     if x is None:
       kind = "torque"
     elif stability_constraint:
-      a = x[:nm]
-      lams, vecs = np.linalg.eigh(terms.hessian(a))
-      if lams[0] < epsilon_nm_rad:
-        active[k] = True
-        dirs = list(seeds) if seed_cuts else []
-        dirs += [vecs[:, j] for j in range(3) if lams[j] < epsilon_nm_rad]
-        cuts = [_cut(terms, d, eps_cut) for d in dirs]
-        shift = 0.0
-        while True:
-          x = qp.solve(fp, cuts)
-          if x is None and reserve_torques and not qp.ns:
-            qp = engine(use_rho, True)
-            x = qp.solve(fp, cuts)
-          if x is None:
+      shift = 0.0
+      while True:
+        a = x[:nm]
+        lams, vecs = np.linalg.eigh(terms.hessian(a))
+        if lams[0] + shift >= epsilon_nm_rad:
+          break
+        new = _cut_directions(lams, vecs, epsilon_nm_rad - shift)
+        if len(cuts) + len(new) > max_cuts:
+          fallback[k] = True
+          a_sdp, _ = solve_frame_sdp(fp, epsilon_nm_rad)
+          if a_sdp is None:
             kind = "stability"
-            break
-          a = x[:nm]
-          shift = x[-1] if qp.ns else 0.0
-          lams, vecs = np.linalg.eigh(terms.hessian(a))
-          if lams[0] + shift >= epsilon_nm_rad:
-            break
-          new = [vecs[:, j] for j in range(3) if lams[j] + shift < epsilon_nm_rad]
-          if len(cuts) + len(new) > max_cuts:
-            fallback[k] = True
-            a_sdp, _ = solve_frame_sdp(fp, epsilon_nm_rad)
-            if a_sdp is None:
-              kind = "stability"
-            else:
-              x = np.r_[a_sdp, np.zeros(qp.nx - nm)]
-            break
-          dirs += new
-          cuts += [_cut(terms, d, eps_cut) for d in new]
-        n_cuts[k] = len(cuts)
-        # Seeds for the next frame: the cuts binding at this frame's solution.
-        seeds = []
-        if kind is None and not fallback[k]:
-          slack = np.array([w @ a + shift - lo for w, lo in cuts])
-          seeds = [dirs[j] for j in np.argsort(slack)[:MAX_SEED_CUTS] if slack[j] <= cut_tolerance_nm_rad]
-      else:
-        seeds = []
-    t2 = time.perf_counter()
-
+          else:
+            x = np.r_[a_sdp, np.zeros(qp.nx - nm)]
+          break
+        dirs += new
+        cuts += [_cut(terms, d, eps_cut) for d in new]
+        x = qp.solve(fp, cuts)
+        if x is None and reserve_torques and not qp.ns:
+          qp = engine(use_rho, True)
+          x = qp.solve(fp, cuts)
+        if x is None:
+          kind = "stability"
+          break
+        shift = x[-1] if qp.ns else 0.0
+      n_cuts[k] = len(cuts)
+      # Active: a cut binds at the solution (or the frame needed the SDP).
+      # Seeds for the next frame: the cuts binding at this frame's solution.
+      seeds = []
+      if kind is None and not fallback[k] and cuts:
+        a = x[:nm]
+        slack = np.array([w @ a + shift - lo for w, lo in cuts])
+        active[k] = bool(slack.min() <= ACTIVE_SLACK_NM_RAD)
+        seeds = [dirs[j] for j in np.argsort(slack)[:MAX_SEED_CUTS] if slack[j] <= cut_tolerance_nm_rad]
+      elif kind is not None or fallback[k]:
+        active[k] = True
     if kind == "torque":
       ls = scipy.optimize.lsq_linear(fp.a_eq, fp.b_eq, bounds=(0.0, 1.0), method="bvls")
       a = np.clip(ls.x, 0.0, 1.0)
@@ -501,16 +554,15 @@ def static_optimization(model: TrunkModel, trajectory, *, stability_constraint: 
       a = a_best
       infeasible.append(InfeasibleFrame(k, float(times[k]), "stability", float(epsilon_nm_rad - t_best)))
     else:
-      a = np.clip(x[:nm], 0.0, 1.0)  # removes solver round-off only (|excess| ~ 1e-15)
+      a = np.minimum(np.maximum(x[:nm], 0.0), 1.0)  # removes solver round-off only (~1e-15)
       if qp.nr:
         rho[k] = x[nm:nm + 3]
+        infeasible.append(InfeasibleFrame(k, float(times[k]), "torque", float(np.linalg.norm(rho[k])),
+                                          tuple(float(v) for v in rho[k])))
       if qp.ns:
         s_res[k] = x[-1]
-      r_norm = float(np.linalg.norm(rho[k]))
-      if qp.nr:
-        infeasible.append(InfeasibleFrame(k, float(times[k]), "torque", r_norm, tuple(float(v) for v in rho[k])))
-      if qp.ns:
         infeasible.append(InfeasibleFrame(k, float(times[k]), "stability", float(s_res[k])))
+    t2 = time.perf_counter()
     act[k] = a
     forces[k] = fp.gain * a + fp.bias
     resid[k] = fp.a_eq @ a - fp.b_eq
@@ -528,6 +580,43 @@ def static_optimization(model: TrunkModel, trajectory, *, stability_constraint: 
               "loads": [dataclasses.asdict(ld) for ld in loads]}
   return ActivationResult(times, model.muscle_names, act, forces, -forces, resid, lam_min, k_flex, k_req, n_cuts,
                           active, infeasible, rho, s_res, fallback, t_solve, t_setup, settings)
+
+
+def _cut_directions(lams: np.ndarray, vecs: np.ndarray, threshold: float) -> list[np.ndarray]:
+  """Unit eigenvectors of the eigenvalues below ``threshold`` (cut directions).
+
+  Decision: within a numerically degenerate eigenspace (eigenvalues within
+  ``DEGENERATE_REL`` of each other) the eigenvectors LAPACK returns are an
+  arbitrary basis; they are replaced by the basis closest to the trunk axes
+  (Gram-Schmidt of the projected axes, largest projection first). This keeps
+  cuts deterministic and, for a sagittal movement, mirror-symmetric (upright
+  with muscles off, gravity makes the x and y eigenvalues equal).
+  """
+  below = [j for j in range(3) if lams[j] < threshold]
+  out, used = [], set()
+  for j in below:
+    if j in used:
+      continue
+    cluster = [i for i in below if abs(lams[i] - lams[j]) <= DEGENERATE_REL * (1.0 + abs(lams[j]))]
+    used.update(cluster)
+    if len(cluster) == 1:
+      out.append(vecs[:, j])
+      continue
+    basis = vecs[:, cluster]
+    proj = basis @ basis.T  # projector onto the eigenspace
+    axes = sorted(range(3), key=lambda i: -proj[i, i])
+    chosen: list[np.ndarray] = []
+    for i in axes:
+      u = proj[:, i].copy()
+      for c in chosen:
+        u -= (c @ u) * c
+      norm = np.linalg.norm(u)
+      if norm > 1e-6:
+        chosen.append(u / norm)
+      if len(chosen) == len(cluster):
+        break
+    out.extend(chosen)
+  return out
 
 
 def _cut(terms: stability.HessianTerms, v: np.ndarray, target: float):

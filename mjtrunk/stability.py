@@ -175,14 +175,18 @@ class HessianTerms:
   moment: np.ndarray
   lengths_m: np.ndarray
 
+  def __post_init__(self):
+    # (n_muscles, 9) view for fast matrix-vector products in the cutting-plane loop.
+    object.__setattr__(self, "_flat", np.ascontiguousarray(self.per_activation.reshape(len(self.per_activation), 9)))
+
   def hessian(self, activations) -> np.ndarray:
     """``H(a)``, N m/rad, (3, 3)."""
-    return self.constant + np.einsum("i,ijk->jk", np.asarray(activations, dtype=float), self.per_activation)
+    return self.constant + (np.asarray(activations, dtype=float) @ self._flat).reshape(3, 3)
 
   def cut(self, direction) -> tuple[np.ndarray, float]:
     """``v^T H(a) v = w . a + c``: returns ``(w (n_muscles,), c)`` for unit ``v``."""
     v = np.asarray(direction, dtype=float)
-    return np.einsum("j,ijk,k->i", v, self.per_activation, v), float(v @ self.constant @ v)
+    return self._flat @ np.outer(v, v).ravel(), float(v @ self.constant @ v)
 
 
 def length_hessians(model: TrunkModel, step: float = FD_STEP_RAD) -> np.ndarray:
