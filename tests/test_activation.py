@@ -223,3 +223,22 @@ def test_bad_input(tm, task, kwargs, field):
 
 def test_qpsolvers_lists_default_solver():
   assert activation.DEFAULT_SOLVER in qpsolvers.available_solvers
+
+
+def test_figures(tm, task, plain, stable, tmp_path):
+  from mjtrunk import inverse
+  from mjtrunk.report import activation_figures as af
+  fig = af.figure_activations({"min_jerk": (plain, stable)}, tmp_path / "fig3.png")
+  assert len(fig.axes) == 2 and (tmp_path / "fig3.png").stat().st_size > 0
+  assert len(fig.axes[0].lines) == 9  # right-side muscles
+  af.figure_forces({"min_jerk": (plain, None)})
+  prof = stability.stiffness_profile(tm, task, plain.activations)
+  prof_c = stability.stiffness_profile(tm, task, stable.activations)
+  fig = af.figure_stiffness({"min_jerk": {4.0: prof}}, {"min_jerk": (prof, prof_c)})
+  np.testing.assert_allclose(fig.axes[1].lines[1].get_ydata(), stable.stiffness_flexion_nm_rad)
+  reactions = tuple(inverse.joint_reaction(tm, task, r.tensions_n) for r in (plain, stable))
+  fig = af.figure_reactions({"min_jerk": reactions})
+  assert len(fig.axes) == 3
+  arms = inverse.moment_arms_over_motion(tm, task)
+  fig = af.figure_moment_arms(task.times_s, arms, tm.muscle_names, plain, path=tmp_path / "fig9.png")
+  assert len(fig.axes) == 2
