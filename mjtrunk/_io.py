@@ -5,10 +5,13 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import pathlib
 import tempfile
 from typing import Any, Iterable, Sequence
+
+import numpy as np
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> pathlib.Path:
@@ -27,7 +30,8 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> pathlib.Path:
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> pathlib.Path:
-  return write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+  """Write ``obj`` as JSON (numpy values converted, NaN as null) atomically."""
+  return write_text_atomic(path, json.dumps(to_jsonable(obj), indent=2) + "\n")
 
 
 def csv_text(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
@@ -42,3 +46,20 @@ def csv_text(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
 
 def write_csv_atomic(path: str | os.PathLike, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> pathlib.Path:
   return write_text_atomic(path, csv_text(header, rows))
+
+
+def to_jsonable(obj: Any) -> Any:
+  """Numpy scalars/arrays -> Python; non-finite floats -> None (valid JSON)."""
+  if isinstance(obj, dict):
+    return {str(k): to_jsonable(v) for k, v in obj.items()}
+  if isinstance(obj, (list, tuple)):
+    return [to_jsonable(v) for v in obj]
+  if isinstance(obj, np.ndarray):
+    return to_jsonable(obj.tolist())
+  if isinstance(obj, (np.bool_, bool)):
+    return bool(obj)
+  if isinstance(obj, np.integer):
+    return int(obj)
+  if isinstance(obj, (float, np.floating)):
+    return float(obj) if math.isfinite(obj) else None
+  return obj

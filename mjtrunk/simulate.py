@@ -291,21 +291,29 @@ def make_plan(cost: str = "min_jerk", target=(np.pi / 3, 0.0, 0.0), duration_s: 
 # --------------------------------------------------------------------------
 
 @functools.lru_cache(maxsize=16)
-def _compiled(n_delay: int, timestep_s: float, activation_dynamics: bool, integrator: str):
+def _compiled(n_delay: int, timestep_s: float, activation_dynamics: bool, integrator: str,
+              model_options: tuple = ()):
   from mjtrunk.model import load_spec
-  spec = load_spec(activation_dynamics=activation_dynamics)
+  spec = load_spec(activation_dynamics=activation_dynamics, **dict(model_options))
   spindle.add_sensor_delay(spec, n_delay * timestep_s, timestep_s)
   spec.option.integrator = INTEGRATORS[integrator]
   return spec.compile()
 
 
 def model_for(delay_s: float = 0.015, timestep_s: float = 0.001, activation_dynamics: bool = False,
-              integrator: str = "implicitfast") -> mujoco.MjModel:
-  """The (cached) compiled model with delayed muscle sensors. Do not modify it."""
+              integrator: str = "implicitfast", **model_options) -> mujoco.MjModel:
+  """The (cached) compiled model with delayed muscle sensors. Do not modify it.
+
+  ``model_options`` go to :func:`mjtrunk.model.load_spec` (``body_mass_kg``,
+  ``hand_load_kg``, ``hand_load_position_m``); the plan must have been made
+  with the same options.
+  """
   if integrator not in INTEGRATORS:
     raise InputError(f"integrator: expected one of {', '.join(INTEGRATORS)}, got {integrator!r}")
   n = spindle.delay_steps(delay_s, timestep_s)
-  return _compiled(n, float(timestep_s), bool(activation_dynamics), integrator)
+  options = tuple(sorted((k, tuple(v) if isinstance(v, (list, np.ndarray)) else v)
+                         for k, v in model_options.items() if v is not None))
+  return _compiled(n, float(timestep_s), bool(activation_dynamics), integrator, options)
 
 
 def _hermite(t_frames, values, derivs, t):
@@ -384,7 +392,8 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float | None = None, dela
              perturbations: Sequence[Perturbation] = (), timestep_s: float = 0.001,
              duration_s: float | None = None, activation_dynamics: bool = False,
              integrator: str = "implicitfast", params: spindle.SpindleParams | None = None,
-             compute_loads: bool = True, compute_stability: bool = True) -> SimulationResult:
+             compute_loads: bool = True, compute_stability: bool = True,
+             model_options: dict | None = None) -> SimulationResult:
   """Run a plan forward in MuJoCo with feed-forward + delayed spindle feedback.
 
   Args:
@@ -401,6 +410,8 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float | None = None, dela
     params: reflex constants (default the calibrated ones); ``gain`` overrides its gain.
     compute_loads: compute the L5/S1 reaction per step (post-processing).
     compute_stability: compute lambda_min of the joint Hessian per step.
+    model_options: body-mass scaling and hand load for the model (see
+      :func:`model_for`); they must match the model the plan was made with.
 
   Returns:
     A :class:`SimulationResult`; divergence is reported in it (``diverged``,
@@ -413,7 +424,7 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float | None = None, dela
   params = params or spindle.SpindleParams()
   if gain is not None:
     params = dataclasses.replace(params, gain=float(gain))
-  model = model_for(delay_s, timestep_s, activation_dynamics, integrator)
+  model = model_for(delay_s, timestep_s, activation_dynamics, integrator, **(model_options or {}))
   nu = model.nu
   if plan.feedforward.shape[1] != nu:
     raise InputError(f"feedforward: expected {nu} muscles, got {plan.feedforward.shape[1]}")

@@ -3,28 +3,40 @@
 The movement is treated as a sequence of equilibria (equilibrium-point
 hypothesis); each must be a minimum of the potential
 
-    P(q) = sum_i  integral T_i dl_i  +  P_gravity(q)  (+ external loads),
+    P(Theta) = sum_i  integral T_i dl_i  +  P_gravity(Theta)  (+ external loads),
 
 with ``T_i >= 0`` the tension of muscle ``i`` and ``l_i`` its musculotendon
-length. Everything here is expressed in the ball joint's DoF coordinates: a
-small rotation vector ``dq`` about the *trunk* axes, ``R -> R exp([dq]x)``
-(MuJoCo's ``qvel`` convention). In these coordinates
+length, as a function of the posture's generalized coordinates ``Theta``.
 
-    H = d2P/dq2 = sum_i k_i r_i r_i^T  (+ sum_i T_i d2l_i/dq2)  +  H_g  (+ H_load),
+Coordinates (Decision). ``Theta`` are the posture's Cardan angles (see
+:mod:`mjtrunk.model`) ordered by the axis each turns about at the reference
+posture: ``Theta = (lateral bending [x], flexion [y], axial twist [z])``. In a
+sagittal posture their Jacobian to the trunk-frame angular velocity is the
+identity, so index 1 is the flexion axis and moment arms coincide with
+MuJoCo's ``actuator_moment``; in general ``r_i = J^T dl_i/dq`` with
+``J = d(omega)/d(Theta)`` (trunk frame). Why Cardan angles: they are the
+paper's generalized coordinates (``H = d2P/dTheta2``), and the paper's
+first-order stiffness (without ``sum T d2l``) is *not* coordinate-invariant.
+Expanding in rotation-vector coordinates ``R exp([dq]x)`` instead gives the
+gravity term ``m g [ (g_b c^T + c g_b^T)/2 - (g_b . c) I ]`` with a
+lateral-twist coupling ``-m g h sin(theta)/2`` in deep flexion that the
+omitted ``sum T d2l`` term would cancel; with the first-order form it made
+the minimum-jerk task unstabilisable at q = 4 from 0.83 s on (measured
+2026-12-13). The full Hessian is the same in both coordinate systems at an
+equilibrium. In these coordinates
 
-with ``r_i = dl_i/dq`` (a row of MuJoCo's ``actuator_moment``) and Bergmark's
-muscle stiffness ``k_i = q T_i / l_i`` (Bergmark 1989; ``q`` dimensionless,
-literature 4-40). The joint is stable iff ``lambda_min(H) >= eps``; the paper's
-statement "K negative definite" is the same with ``K = -H``.
+    H = d2P/dTheta2 = sum_i k_i r_i r_i^T  (+ sum_i T_i d2l_i/dTheta2)  +  H_g  (+ H_load),
 
-Gravity: ``P_g = m g e_z^T R c`` (``c`` the COM in the trunk frame). Expanding
-``R exp([dq]x)`` to second order gives
+with Bergmark's muscle stiffness ``k_i = q T_i / l_i`` (Bergmark 1989; ``q``
+dimensionless, literature 4-40). The joint is stable iff
+``lambda_min(H) >= eps``; the paper's "K negative definite" is the same with
+``K = -H``.
 
-    H_g = m g [ (g_b c^T + c g_b^T) / 2 - (g_b . c) I ],   g_b = R^T e_z,
-
-i.e. ``-m g h diag(1, 1, 0)`` upright (m g h = 120.2 N m/rad) and
-``H_g,yy = -m g h cos(theta)`` in a planar flexion ``theta``. A load of mass
-``m_load`` held at a trunk point ``p`` adds the same term with ``c = p``.
+Gravity: ``P_g = m g e_z^T R(Theta) c`` (``c`` the COM in the trunk frame),
+differentiated twice analytically (:func:`gravity_hessian`): upright
+``-m g h diag(1, 1, 0)`` (m g h = 120.2 N m/rad), ``-m g h cos(theta)
+diag(1, 1, 0)`` in a planar flexion ``theta``. A load of mass ``m_load`` held
+at a trunk point ``p`` adds the same term with ``c = p``.
 
 Muscle tension is affine in activation, ``T_i = -(gain_i a_i + bias_i)``
 (MuJoCo's gain/bias, both <= 0), so the Hessian is affine in activation:
@@ -33,24 +45,23 @@ Muscle tension is affine in activation, ``T_i = -(gain_i a_i + bias_i)``
     H_i = -gain_i (q / l_i r_i r_i^T [+ S_i]),
     H_const = H_g + H_load + sum_i -bias_i (q / l_i r_i r_i^T [+ S_i]),
 
-with ``S_i = d2l_i/dq2`` only for the full Hessian. This is what makes the
+with ``S_i = d2l_i/dTheta2`` only for the full Hessian. This is what makes the
 stability constraint a linear matrix inequality in activation (see
 :mod:`mjtrunk.activation`).
 
 Decisions:
   * The paper's first-order stiffness (``stiffness_model="first_order"``, no
     ``S_i`` term) is the default; ``"full"`` adds ``sum_i T_i S_i`` with ``S_i``
-    from central differences of the moment-arm rows (step ``FD_STEP_RAD``),
-    symmetrised (the exponential-map Hessian is the symmetric part of the
-    derivative of ``r_i`` along the three trunk axes).
+    from central differences of ``r_i(Theta)`` (step ``FD_STEP_RAD``),
+    symmetrised.
   * The stiffness ``k_i`` uses the tension at the frame's length *and*
     velocity (the force the muscle actually produces), passive force included.
   * "Minimum required stiffness" (Case 3, Figure 5) is the flexion-axis muscle
     stiffness that cancels gravity with margin ``eps``: ``-H_g,yy - H_load,yy +
-    eps`` (N m/rad), compared with the achieved ``sum_i k_i r_iy^2``, where
-    ``y`` is the trunk's flexion axis. The scalar criterion ``lambda_min`` of
-    the total Hessian (all three axes, couplings included) is reported next
-    to it; it is the one the stability constraint enforces.
+    eps`` (N m/rad), compared with the achieved ``sum_i k_i r_iy^2``. The
+    scalar criterion ``lambda_min`` of the total Hessian (all three axes,
+    couplings included) is reported next to it; it is the one the stability
+    constraint enforces.
 """
 
 from __future__ import annotations
@@ -63,7 +74,7 @@ import mujoco
 import numpy as np
 
 from mjtrunk.errors import InputError
-from mjtrunk.model import GRAVITY_M_S2, TrunkModel
+from mjtrunk.model import GRAVITY_M_S2, TrunkModel, cardan_to_ball, quat_to_cardan
 
 DEFAULT_Q = 4.0
 """Bergmark's dimensionless stiffness coefficient, the paper's value for its constrained runs."""
@@ -116,8 +127,38 @@ def _check_loads(loads) -> tuple[Load, ...]:
   return tuple(out)
 
 
+_GEN = np.array([[[0, 0, 0], [0, 0, -1], [0, 1, 0]],     # [e_x]x
+                 [[0, 0, 1], [0, 0, 0], [-1, 0, 0]],     # [e_y]x
+                 [[0, -1, 0], [1, 0, 0], [0, 0, 0]]], dtype=float)  # [e_z]x
+
+
+def _elementary(axis: int, angle: float) -> np.ndarray:
+  c, s = np.cos(angle), np.sin(angle)
+  g = _GEN[axis]
+  return np.eye(3) + s * g + (1 - c) * (g @ g)
+
+
+def posture_coordinates(rotation) -> np.ndarray:
+  """``Theta = (lateral, flexion, twist)`` Cardan angles (rad) of a trunk orientation ``(3, 3)``."""
+  quat = np.zeros(4)
+  mujoco.mju_mat2Quat(quat, np.asarray(rotation, dtype=float).reshape(9))
+  flex, lat, twist = quat_to_cardan(quat)
+  return np.array([lat, flex, twist])
+
+
+def coordinate_jacobian(theta) -> np.ndarray:
+  """``J = d(omega_trunk)/d(Theta)`` at ``Theta = (lat, flex, twist)``, (3, 3); identity when sagittal."""
+  lat, flex, twist = (float(v) for v in theta)
+  rz_t, rx_t = _elementary(2, twist).T, _elementary(0, lat).T
+  return np.column_stack([rz_t @ np.array([1.0, 0, 0]), rz_t @ rx_t @ np.array([0, 1.0, 0]),
+                          np.array([0, 0, 1.0])])
+
+
 def gravity_hessian(rotation, com_m, mass_kg: float, gravity_m_s2: float = GRAVITY_M_S2) -> np.ndarray:
-  """Hessian of the gravitational potential of a point mass on the trunk, N m/rad, (3, 3).
+  """Hessian ``d2P_g/dTheta2`` of a point mass on the trunk, N m/rad, (3, 3).
+
+  ``P_g = m g e_z^T R_y(flex) R_x(lat) R_z(twist) c``, differentiated twice
+  in ``Theta = (lat, flex, twist)`` (exact, with ``dR_k/dangle = R_k [e_k]x``).
 
   Args:
     rotation: ``(3, 3)`` trunk orientation (trunk -> world).
@@ -125,10 +166,24 @@ def gravity_hessian(rotation, com_m, mass_kg: float, gravity_m_s2: float = GRAVI
     mass_kg: its mass, kg.
     gravity_m_s2: magnitude of gravity (acting along -z).
   """
-  rotation = np.asarray(rotation, dtype=float).reshape(3, 3)
+  lat, flex, twist = posture_coordinates(rotation)
   c = np.asarray(com_m, dtype=float)
-  g_b = rotation[2]  # R^T e_z: world up in trunk coordinates.
-  return mass_kg * gravity_m_s2 * (0.5 * (np.outer(g_b, c) + np.outer(c, g_b)) - (g_b @ c) * np.eye(3))
+  # Factors of R = A B C and their first and second derivatives, in Theta order (lat, flex, twist).
+  a, b, cc = _elementary(1, flex), _elementary(0, lat), _elementary(2, twist)
+  gy, gx, gz = _GEN[1], _GEN[0], _GEN[2]
+  h = np.empty((3, 3))
+  for i in range(3):
+    for j in range(3):
+      fa, fb, fc = a, b, cc
+      for k in (i, j):
+        if k == 0:
+          fb = fb @ gx
+        elif k == 1:
+          fa = fa @ gy
+        else:
+          fc = fc @ gz
+      h[i, j] = (fa @ fb @ fc @ c)[2]
+  return mass_kg * gravity_m_s2 * h
 
 
 def body_constants(model: TrunkModel) -> tuple[float, np.ndarray]:
@@ -164,8 +219,11 @@ class HessianTerms:
     per_activation: ``(n_muscles, 3, 3)`` stiffness per unit activation, N m/rad.
     gravity: ``(3, 3)`` gravity (+ loads) part alone, N m/rad.
     muscle_unit: ``(n_muscles, 3, 3)`` Hessian per newton of tension, ``q/l r r^T [+ S]``, m/rad.
-    moment: ``(n_muscles, 3)`` ``dl/dq`` rows, m/rad.
+    moment: ``(n_muscles, 3)`` ``dl/dq`` rows in the ball joint's DoFs (trunk
+      axes; MuJoCo's ``actuator_moment``), m/rad -- what the torque balance uses.
     lengths_m: ``(n_muscles,)`` musculotendon lengths, m.
+    arms_theta: ``(n_muscles, 3)`` ``dl/dTheta`` rows in the posture
+      coordinates ``(lat, flex, twist)`` (equal to ``moment`` when sagittal), m/rad.
   """
 
   constant: np.ndarray
@@ -174,6 +232,7 @@ class HessianTerms:
   muscle_unit: np.ndarray
   moment: np.ndarray
   lengths_m: np.ndarray
+  arms_theta: np.ndarray
 
   def __post_init__(self):
     # (n_muscles, 9) view for fast matrix-vector products in the cutting-plane loop.
@@ -189,24 +248,36 @@ class HessianTerms:
     return self._flat @ np.outer(v, v).ravel(), float(v @ self.constant @ v)
 
 
-def length_hessians(model: TrunkModel, step: float = FD_STEP_RAD) -> np.ndarray:
-  """``d2 l_i / dq2`` at the model's current ``qpos``, m/rad^2, ``(n_muscles, 3, 3)``.
+def _theta_to_qpos(theta) -> np.ndarray:
+  lat, flex, twist = theta
+  return cardan_to_ball(np.array([flex, lat, twist]))[0]
 
-  Central differences of the ``actuator_moment`` rows along the three trunk
-  axes, symmetrised. Restores ``qpos`` and the position stage afterwards.
+
+def _moment_arms_theta(model: TrunkModel) -> np.ndarray:
+  """``dl/dTheta`` rows ``(n_muscles, 3)`` at the model's current position stage."""
+  theta = posture_coordinates(model.rotation())
+  return model._dense_moment() @ coordinate_jacobian(theta)
+
+
+def length_hessians(model: TrunkModel, step: float = FD_STEP_RAD) -> np.ndarray:
+  """``d2 l_i / dTheta2`` at the model's current ``qpos``, m/rad^2, ``(n_muscles, 3, 3)``.
+
+  Central differences of ``dl/dTheta`` (:func:`coordinate_jacobian` times
+  MuJoCo's ``actuator_moment``) along the three posture coordinates,
+  symmetrised. Restores ``qpos`` and the position stage afterwards.
   """
   m, d = model.model, model.data
   q0 = d.qpos.copy()
+  theta0 = posture_coordinates(model.rotation())
   out = np.zeros((model.n_muscles, 3, 3))
   for j in range(3):
     rows = []
     for sign in (1.0, -1.0):
-      dq = np.zeros(m.nv)
-      dq[j] = sign * step
-      d.qpos[:] = q0
-      mujoco.mj_integratePos(m, d.qpos, dq, 1.0)
+      theta = theta0.copy()
+      theta[j] += sign * step
+      d.qpos[:] = _theta_to_qpos(theta)
       mujoco.mj_fwdPosition(m, d)
-      rows.append(model._dense_moment().copy())
+      rows.append(_moment_arms_theta(model).copy())
     out[:, :, j] = (rows[0] - rows[1]) / (2 * step)
   d.qpos[:] = q0
   mujoco.mj_fwdPosition(m, d)
@@ -221,21 +292,24 @@ def hessian_terms(model: TrunkModel, gain, bias, q: float = DEFAULT_Q, stiffness
     model: a :class:`TrunkModel` whose ``data`` holds the frame's position stage.
     gain, bias: ``(n_muscles,)`` MuJoCo muscle gain and bias at the frame, N (<= 0).
     q: Bergmark coefficient (dimensionless).
-    stiffness_model: ``"first_order"`` (paper) or ``"full"`` (adds ``T d2l/dq2``).
+    stiffness_model: ``"first_order"`` (paper) or ``"full"`` (adds ``T d2l/dTheta2``).
     loads: held masses (see :class:`Load`).
   """
   q = check_q(q)
   check_stiffness_model(stiffness_model)
+  rotation = model.rotation()
   moment = model._dense_moment().copy()
+  jac = coordinate_jacobian(posture_coordinates(rotation))
+  arms = moment @ jac
   lengths = model.data.actuator_length.copy()
-  unit = (q / lengths)[:, None, None] * np.einsum("ij,ik->ijk", moment, moment)
+  unit = (q / lengths)[:, None, None] * np.einsum("ij,ik->ijk", arms, arms)
   if stiffness_model == "full":
     unit = unit + length_hessians(model)
-  grav = external_hessian(model.rotation(), model, loads)
+  grav = external_hessian(rotation, model, loads)
   gain, bias = np.asarray(gain, dtype=float), np.asarray(bias, dtype=float)
   constant = grav + np.einsum("i,ijk->jk", -bias, unit)
   per_act = -gain[:, None, None] * unit
-  return HessianTerms(constant, per_act, grav, unit, moment, lengths)
+  return HessianTerms(constant, per_act, grav, unit, moment, lengths, arms)
 
 
 def min_eigen(h) -> tuple[float, np.ndarray]:

@@ -113,16 +113,14 @@ def test_stability_constraint_holds_on_every_feasible_frame(stable, stable_full)
   assert stable_full.lambda_min_nm_rad.min() >= EPS
 
 
-def test_first_order_q4_stability_infeasible_near_60deg(stable):
-  # Reported numbers (not a tuned expectation): with the paper's first-order
-  # stiffness at q = 4, the gravity coupling of lateral bending and twist at
-  # deep flexion cannot be stiffened with a <= 1 from ~0.82 s on.
-  assert stable.infeasible, "expected stability-infeasible frames at q = 4 (first order)"
-  assert all(f.kind == "stability" and f.deficit > 0 for f in stable.infeasible)
-  assert stable.first_infeasible_time_s > 0.7
-  # Each listed frame is truly infeasible: the exact SDP's best margin is below eps.
-  assert all(f.deficit == pytest.approx(EPS - stable.lambda_min_nm_rad[f.index], abs=1e-4)
-             for f in stable.infeasible)
+def test_first_order_q4_stability_holds_on_the_whole_task(stable):
+  # In the posture's Cardan coordinates (the paper's generalized coordinates) the
+  # first-order Hessian at q = 4 can be made positive definite on every frame of
+  # the paper's task (in rotation-vector coordinates it could not from 0.83 s on;
+  # see mjtrunk.stability).
+  assert stable.infeasible == []
+  assert stable.lambda_min_nm_rad.min() >= EPS
+  assert stable.stability_active.all()  # gravity destabilises every frame at q = 4
 
 
 def test_without_constraint_some_frame_is_unstable(plain):

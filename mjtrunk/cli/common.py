@@ -3,28 +3,10 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from typing import Any
 
-import numpy as np
-
-
-def to_jsonable(obj: Any) -> Any:
-  """Numpy scalars/arrays -> Python; non-finite floats -> None (valid JSON)."""
-  if isinstance(obj, dict):
-    return {str(k): to_jsonable(v) for k, v in obj.items()}
-  if isinstance(obj, (list, tuple)):
-    return [to_jsonable(v) for v in obj]
-  if isinstance(obj, np.ndarray):
-    return to_jsonable(obj.tolist())
-  if isinstance(obj, (np.bool_, bool)):
-    return bool(obj)
-  if isinstance(obj, (np.integer,)):
-    return int(obj)
-  if isinstance(obj, (float, np.floating)):
-    return float(obj) if math.isfinite(obj) else None
-  return obj
+from mjtrunk._io import to_jsonable
 
 
 def print_json(obj: Any) -> None:
