@@ -423,8 +423,13 @@ class TrunkRenderer:
     try:
       self._renderer = mujoco.Renderer(m, self.scene_height, self.panel_width)
     except Exception as e:  # no GL context: say how to find out why.
+      backend = mujoco.GLContext.__module__.split(".")[1]  # mujoco.egl, mujoco.osmesa, mujoco.glfw
+      hint = ""
+      if backend != os.environ.get("MUJOCO_GL", backend):
+        hint = (f" (mujoco was imported with the {backend!r} backend before MUJOCO_GL was set: "
+                "import mjtrunk before mujoco, or set MUJOCO_GL=egl in the environment)")
       raise RuntimeError(f"could not create an offscreen OpenGL context with MUJOCO_GL="
-                         f"{os.environ.get('MUJOCO_GL', '')!r}: {e}; run `mjtrunk doctor`") from e
+                         f"{os.environ.get('MUJOCO_GL', '')!r}: {e}{hint}; run `mjtrunk doctor`") from e
     self._data = mujoco.MjData(m)
     self._ghost = mujoco.MjData(m)
     self._ghost_option = mujoco.MjvOption()
