@@ -393,7 +393,7 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float | None = None, dela
              duration_s: float | None = None, activation_dynamics: bool = False,
              integrator: str = "implicitfast", params: spindle.SpindleParams | None = None,
              compute_loads: bool = True, compute_stability: bool = True,
-             model_options: dict | None = None) -> SimulationResult:
+             model_options: dict | None = None, stability_q: float = 4.0) -> SimulationResult:
   """Run a plan forward in MuJoCo with feed-forward + delayed spindle feedback.
 
   Args:
@@ -410,6 +410,7 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float | None = None, dela
     params: reflex constants (default the calibrated ones); ``gain`` overrides its gain.
     compute_loads: compute the L5/S1 reaction per step (post-processing).
     compute_stability: compute lambda_min of the joint Hessian per step.
+    stability_q: Bergmark's q for that Hessian (the paper's 4 by default).
     model_options: body-mass scaling and hand load for the model (see
       :func:`model_for`); they must match the model the plan was made with.
 
@@ -530,9 +531,10 @@ def simulate(plan: Plan, *, reflex: bool = True, gain: float | None = None, dela
       settings={"reflex": use_reflex, "gain": params.gain, "delay_s": n_delay * timestep_s,
                 "timestep_s": timestep_s, "integrator": integrator, "activation_dynamics": activation_dynamics,
                 "velocity_gain": params.velocity_gain, "rate_to_activation": params.rate_to_activation,
-                "perturbations": [dataclasses.asdict(p) for p in perturbations], "cost": traj.cost})
+                "perturbations": [dataclasses.asdict(p) for p in perturbations], "cost": traj.cost,
+                "stability_q": float(stability_q)})
   if compute_loads or compute_stability:
-    _post_process(model, result, compute_loads, compute_stability)
+    _post_process(model, result, compute_loads, compute_stability, stability_q)
   result.wall_time_s = _time.perf_counter() - wall0
   return result
 
@@ -566,7 +568,7 @@ def _check(model, data, states, upto) -> tuple[int, str] | None:
   return None
 
 
-def _post_process(model, result: SimulationResult, loads: bool, stability: bool) -> None:
+def _post_process(model, result: SimulationResult, loads: bool, stability: bool, q: float = 4.0) -> None:
   """L5/S1 reaction and lambda_min per step, from the recorded states, commands and forces.
 
   At each step ``k`` (state ``t_k``): the reaction ``R = m a_com - sum F_i - m g``
@@ -576,7 +578,7 @@ def _post_process(model, result: SimulationResult, loads: bool, stability: bool)
   actually produced, ``(qvel_k+1 - qvel_k) / dt`` (trunk frame); the
   perturbation is a pure moment and adds no force. ``lambda_min`` of the
   paper's first-order joint Hessian (:func:`mjtrunk.stability.hessian_terms`,
-  ``q = 4``) at the actual lengths and the tensions MuJoCo applied (so
+  Bergmark ``q``, 4 by default) at the actual lengths and the tensions MuJoCo applied (so
   activation dynamics and the force-velocity effect are included).
   """
   from mjtrunk import inverse
@@ -605,7 +607,7 @@ def _post_process(model, result: SimulationResult, loads: bool, stability: bool)
       # H is linear in tension: H = H_g + sum_i T_i (q / l_i) r_i r_i^T. With
       # gain = 0 and bias = -T (the tension MuJoCo applied on this step),
       # hessian_terms' constant part is exactly H at the applied forces.
-      terms = _stability.hessian_terms(tm, zeros, -result.muscle_force_n[k])
+      terms = _stability.hessian_terms(tm, zeros, -result.muscle_force_n[k], q=q)
       result.stability_eigenvalue[k] = _stability.min_eigen(terms.constant)[0]
   if loads:
     w = result.qvel[:n]

@@ -1,0 +1,29 @@
+"""``mjtrunk run SCENARIO --out DIR``: one scenario (and its ``vary`` grid) into a folder.
+
+The scenario format is documented in :mod:`mjtrunk.scenario` and ``docs/scenarios.md``.
+"""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+  p = subparsers.add_parser("run", help="run a scenario file (TOML/JSON) into an output folder")
+  p.add_argument("scenario", help="scenario file (.toml or .json)")
+  p.add_argument("--out", required=True, help="output folder (written atomically)")
+  p.add_argument("--quiet", action="store_true", help="no progress bar")
+  p.add_argument("--json", action="store_true", help="print the results (summary.json's 'results') as JSON")
+  p.set_defaults(func=run)
+
+
+def run(args) -> int:
+  import json
+  from mjtrunk import experiments, scenario
+  s = scenario.load(args.scenario)
+  out = experiments.write_run(s, args.out, progress=not args.quiet)
+  summary = json.loads((out / "summary.json").read_text())
+  if args.json:
+    print(json.dumps(summary["results"], indent=2))
+  else:
+    n = len(s.variants())
+    print(f"wrote {out}: {n} run{'s' if n > 1 else ''} of {s.name}; see {out / 'report.md'}")
+  return 0

@@ -1,0 +1,659 @@
+"""Experiments: scenarios and the paper's five cases, from plan to tidy results.
+
+One scenario run is: plan the movement (:func:`mjtrunk.trajectory.optimize`),
+solve the muscle activations (:func:`mjtrunk.activation.static_optimization`)
+and the L5/S1 reaction along the plan (:func:`mjtrunk.inverse.joint_reaction`),
+then, if ``simulation.enabled``, run it forward with the spindle reflex and
+perturbations (:func:`mjtrunk.simulate.simulate`), and assess the loads
+against injury limits (:mod:`mjtrunk.report.injury`).
+
+Metrics of one run are the JSON keys of the individual commands, merged:
+``mjtrunk trajectory`` and ``mjtrunk activations`` for the plan, and
+``mjtrunk simulate`` when the run is simulated, plus an ``injury`` table
+(from the simulated loads when simulated, else from the plan's).
+
+The paper's cases (:data:`PAPER_CASES`) are scenarios with a ``vary`` grid;
+the same definitions ship as ``examples/case*.toml``. Results of a grid are
+nested by its axes (:func:`nest`): a cost level keyed by cost name, a
+stability level keyed ``without_stability`` / ``with_stability``, ``q``
+keyed by its value, and reflex gain and delay under ``"gain"`` /
+``"delay_ms"`` labels, e.g. ``{"gain": {"150": {...}}}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import hashlib
+import json
+import math
+import pathlib
+import platform
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from mjtrunk import activation, inverse, scenario as scenario_mod, simulate, trajectory
+from mjtrunk.errors import NumericalError
+from mjtrunk.model import TrunkModel, load_model
+from mjtrunk.report import injury
+
+PAPER_COSTS = ("min_peak_torque", "min_jerk", "min_energy")
+
+_CASE_MOVEMENT = {"target_deg": [60.0, 0.0, 0.0], "duration_s": 1.0}
+_PAPER_PERTURBATION = [{"moment_nm": [0.0, 30.0, 0.0], "start_s": 0.15, "duration_s": 0.07}]
+PAPER_CASES: dict[str, dict] = {
+    "case1": {"name": "case1", "movement": _CASE_MOVEMENT, "activation": {"stability": False, "q": 4.0},
+              "simulation": {"enabled": False}, "vary": {"movement.cost": list(PAPER_COSTS)}},
+    "case2": {"name": "case2", "movement": _CASE_MOVEMENT, "activation": {"stability": True, "q": 4.0},
+              "simulation": {"enabled": False}, "vary": {"movement.cost": list(PAPER_COSTS)}},
+    "case3": {"name": "case3", "movement": _CASE_MOVEMENT, "simulation": {"enabled": False},
+              "vary": {"movement.cost": list(PAPER_COSTS), "activation.q": [4.0, 10.0, 20.0, 40.0],
+                       "activation.stability": [False, True]}},
+    "case4": {"name": "case4", "movement": {**_CASE_MOVEMENT, "cost": "min_jerk"},
+              "reflex": {"enabled": True, "delay_ms": 15.0}, "perturbation": _PAPER_PERTURBATION,
+              "vary": {"reflex.gain": [0.0, 100.0, 150.0, 200.0, 600.0]}},
+    "case5": {"name": "case5", "movement": {**_CASE_MOVEMENT, "cost": "min_jerk"},
+              "reflex": {"enabled": True, "gain": 150.0}, "perturbation": _PAPER_PERTURBATION,
+              "vary": {"reflex.delay_ms": [0.0, 15.0, 30.0]}},
+}
+"""The paper's Table 3 as scenarios (equal to ``examples/case*.toml``)."""
+
+TIMING_KEYS = ("solve_time_s", "solve_time_per_frame_s", "realtime_factor")
+"""Metrics that measure wall time (they differ between otherwise identical runs)."""
+
+SWEEP_METRIC_KEYS = (*simulate.METRIC_KEYS, "mean_compression_n", "peak_anterior_shear_n",
+                     "min_stability_eigenvalue_nm_rad", "divergence_time_s",
+                     *(f"exceeds_{name}" for name in injury.LIMITS))
+"""Columns of a sweep's results table after the run parameters."""
+
+
+def paper_case(name: str) -> scenario_mod.Scenario:
+  return scenario_mod.from_dict(PAPER_CASES[name])
+
+
+# --------------------------------------------------------------------------
+# Planning.
+# --------------------------------------------------------------------------
+
+def model_options(s: scenario_mod.Scenario) -> dict:
+  """Keyword arguments of :func:`mjtrunk.model.load_spec` for a scenario (defaults omitted)."""
+  options = {}
+  if s["body.mass_kg"] != scenario_mod.SCHEMA["body"]["mass_kg"].default:
+    options["body_mass_kg"] = s["body.mass_kg"]
+  if s["load.mass_kg"] > 0:
+    options["hand_load_kg"] = s["load.mass_kg"]
+    options["hand_load_position_m"] = tuple(s["load.position_m"])
+  return options
+
+
+def _planning_inputs(s: scenario_mod.Scenario) -> dict:
+  return {"movement": s["movement"], "activation": s["activation"], "body": s["body"], "load": s["load"]}
+
+
+def plan_key(s: scenario_mod.Scenario) -> str:
+  """Hash of everything that determines a scenario's plan (movement, activation, body, load)."""
+  canonical = json.dumps(_planning_inputs(s), sort_keys=True, separators=(",", ":"))
+  return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+@dataclasses.dataclass
+class PlannedMovement:
+  """The plan of a scenario: trajectory, activations, L5/S1 reaction along it.
+
+  Attributes:
+    key: :func:`plan_key`.
+    trajectory: the optimal trajectory.
+    activations: static optimization along it.
+    reaction: L5/S1 reaction with the planned muscle tensions.
+    model_options: the model the plan was made with (see :func:`model_options`).
+  """
+
+  key: str
+  trajectory: trajectory.Trajectory
+  activations: activation.ActivationResult
+  reaction: inverse.JointReaction
+  model_options: dict
+
+  @property
+  def plan(self) -> simulate.Plan:
+    """What :func:`mjtrunk.simulate.simulate` runs (cached)."""
+    if not hasattr(self, "_plan"):
+      self._plan = simulate.Plan(self.trajectory, self.activations.activations)
+    return self._plan
+
+
+def make_plan(s: scenario_mod.Scenario) -> PlannedMovement:
+  """Plan a scenario's movement and its activations (see the module docstring)."""
+  options = model_options(s)
+  mj_model = load_model(**options)
+  trunk = TrunkModel(mj_model)
+  traj = trajectory.optimize(s["movement.cost"], np.radians(s["movement.start_deg"]),
+                             np.radians(s["movement.target_deg"]), s["movement.duration_s"],
+                             s["movement.n_basis"], s["movement.dt_s"], model=mj_model)
+  act = activation.static_optimization(
+      trunk, traj, stability_constraint=s["activation.stability"], q=s["activation.q"],
+      solver=s["activation.solver"], stiffness_model="full" if s["activation.full_hessian"] else "first_order",
+      reserve_torques=s["activation.reserve_torques"])
+  reaction = inverse.joint_reaction(trunk, traj, act.tensions_n)
+  return PlannedMovement(plan_key(s), traj, act, reaction, options)
+
+
+def perturbations(s: scenario_mod.Scenario) -> list[simulate.Perturbation]:
+  return [simulate.Perturbation(tuple(p["moment_nm"]), p["start_s"], p["duration_s"]) for p in s["perturbation"]]
+
+
+def simulate_scenario(s: scenario_mod.Scenario, planned: PlannedMovement) -> simulate.SimulationResult:
+  """Run a scenario's plan forward (reflex, delay, perturbations, activation dynamics).
+
+  Raises:
+    NumericalError: the plan has infeasible frames (and no reserve torques),
+      at the first failing time.
+  """
+  act = planned.activations
+  if act.infeasible and not s["activation.reserve_torques"]:
+    first = min(act.infeasible, key=lambda f: f.time_s)
+    raise NumericalError(f"the plan is infeasible ({len(act.infeasible)} frames; first: {first.kind} deficit "
+                         f"{first.deficit:.3g}); set activation.reserve_torques = true to simulate anyway",
+                         first.time_s)
+  return simulate.simulate(planned.plan, reflex=s["reflex.enabled"], gain=s["reflex.gain"],
+                           delay_s=s["reflex.delay_ms"] * 1e-3, perturbations=perturbations(s),
+                           activation_dynamics=s["simulation.activation_dynamics"],
+                           model_options=planned.model_options, stability_q=s["activation.q"])
+
+
+# --------------------------------------------------------------------------
+# Metrics.
+# --------------------------------------------------------------------------
+
+def trajectory_metrics(traj: trajectory.Trajectory) -> dict:
+  """The JSON of ``mjtrunk trajectory``."""
+  return {"cost": traj.cost, **trajectory.summarize(traj), "cost_value": traj.cost_value,
+          "solve_time_s": traj.diagnostics.get("solve_time_s")}
+
+
+def plan_metrics(planned: PlannedMovement) -> dict:
+  """The JSON of ``mjtrunk trajectory`` merged with that of ``mjtrunk activations``."""
+  return {**trajectory_metrics(planned.trajectory), **activation.summarize(planned.activations, planned.reaction)}
+
+
+def plan_injury(planned: PlannedMovement) -> dict:
+  r = planned.reaction
+  return injury.assess(r.times_s, r.compression_n, r.anterior_shear_n, planned.activations.lambda_min_nm_rad)
+
+
+def simulation_injury(result: simulate.SimulationResult) -> dict:
+  n = result.n_steps
+  return injury.assess(result.times_s[:n], result.reaction_n[:, 0], result.reaction_n[:, 1],
+                       result.stability_eigenvalue)
+
+
+@dataclasses.dataclass
+class RunResult:
+  """One run: its scenario, plan, optional simulation, metrics and injury assessment."""
+
+  scenario: scenario_mod.Scenario
+  overrides: dict
+  planned: PlannedMovement
+  simulation: simulate.SimulationResult | None
+  metrics: dict
+  injury: dict
+
+
+def run_one(s: scenario_mod.Scenario, overrides: dict | None = None,
+            plans: dict[str, PlannedMovement] | None = None) -> RunResult:
+  """Run one scenario (no ``vary``); ``plans`` caches plans by :func:`plan_key`."""
+  plans = {} if plans is None else plans
+  key = plan_key(s)
+  if key not in plans:
+    plans[key] = make_plan(s)
+  planned = plans[key]
+  if s["simulation.enabled"]:
+    result = simulate_scenario(s, planned)
+    metrics = result.metrics()
+    if result.diverged:
+      metrics.update(divergence_time_s=result.divergence_time_s, divergence_reason=result.divergence_reason)
+    assessment = simulation_injury(result)
+  else:
+    result = None
+    metrics = plan_metrics(planned)
+    assessment = plan_injury(planned)
+  return RunResult(s, dict(overrides or {}), planned, result, metrics, assessment)
+
+
+def run_scenario(s: scenario_mod.Scenario, plans: dict | None = None, progress: bool = False) -> list[RunResult]:
+  """All runs of a scenario's ``vary`` grid, in order, sharing plans."""
+  from tqdm.auto import tqdm
+  plans = {} if plans is None else plans
+  variants = s.variants()
+  return [run_one(v, overrides, plans)
+          for overrides, v in tqdm(variants, desc=s.name, unit="run", disable=not progress or len(variants) < 2)]
+
+
+def sweep_metrics(s: scenario_mod.Scenario, planned: PlannedMovement) -> dict:
+  """The flat row of a sweep run (:data:`SWEEP_METRIC_KEYS`)."""
+  result = simulate_scenario(s, planned) if s["simulation.enabled"] else None
+  if result is not None:
+    row = result.metrics()
+    row["divergence_time_s"] = result.divergence_time_s
+    assessment = simulation_injury(result)
+  else:
+    plan = plan_metrics(planned)
+    row = {k: plan.get(k) for k in simulate.METRIC_KEYS}
+    row["peak_compression_n"] = plan["peak_compression_n"]
+    row["divergence_time_s"] = None
+    assessment = plan_injury(planned)
+  row["mean_compression_n"] = assessment["mean_compression_n"]
+  row["peak_anterior_shear_n"] = assessment["peak_anterior_shear_n"]
+  row["min_stability_eigenvalue_nm_rad"] = assessment.get("min_stability_eigenvalue_nm_rad")
+  for name, lim in assessment["limits"].items():
+    row[f"exceeds_{name}"] = lim["exceeded"]
+  return {k: row.get(k) for k in SWEEP_METRIC_KEYS}
+
+
+# --------------------------------------------------------------------------
+# Nesting and provenance.
+# --------------------------------------------------------------------------
+
+_LABELS = {"reflex.gain": "gain", "reflex.delay_ms": "delay_ms"}
+
+
+def _level_key(path: str, value) -> str:
+  if path == "activation.stability":
+    return "with_stability" if value else "without_stability"
+  if isinstance(value, float):
+    return f"{value:g}"
+  return str(value)
+
+
+def nest(runs: list[RunResult], vary: dict[str, list]) -> dict:
+  """Results of a grid nested by its axes (see the module docstring)."""
+  if not vary:
+    return {**runs[0].metrics, "injury": runs[0].injury} if runs else {}
+  out: dict = {}
+  for r in runs:
+    node = out
+    paths = list(vary)
+    for i, path in enumerate(paths):
+      if path in _LABELS:
+        node = node.setdefault(_LABELS[path], {})
+      key = _level_key(path, r.overrides[path])
+      if i == len(paths) - 1:
+        node[key] = {**r.metrics, "injury": r.injury}
+      else:
+        node = node.setdefault(key, {})
+  return out
+
+
+def model_sha256(options: dict | None = None) -> str:
+  from mjtrunk.model import default_model_path
+  return hashlib.sha256(default_model_path().read_bytes()).hexdigest()
+
+
+def provenance(scenarios: dict[str, Any]) -> dict:
+  """Versions, model hash, every parameter, seeds and the date of a set of runs."""
+  from mjtrunk import __version__
+  from mjtrunk import spindle
+  return {
+      "mjtrunk_version": __version__,
+      "mujoco_version": mujoco.__version__,
+      "python_version": platform.python_version(),
+      "machine": platform.machine(),
+      "model_file": "trunk18.xml",
+      "model_sha256": model_sha256(),
+      "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+      "seeds": {name: s["seed"] for name, s in scenarios.items()},
+      "spindle_constants": dict(spindle.CALIBRATION),
+      "activation_defaults": {"solver": activation.DEFAULT_SOLVER,
+                              "cut_tolerance_nm_rad": activation.DEFAULT_CUT_TOLERANCE_NM_RAD,
+                              "max_cuts": activation.DEFAULT_MAX_CUTS},
+      "parameters": {name: s.to_dict() for name, s in scenarios.items()},
+  }
+
+
+
+# --------------------------------------------------------------------------
+# Output folders.
+# --------------------------------------------------------------------------
+
+class _AtomicFolder:
+  """Write into a hidden sibling folder, rename it into place on success.
+
+  An interrupted or failed run leaves no half-written output folder: the
+  temporary folder is removed, and an existing folder is only replaced once
+  the new one is complete.
+  """
+
+  def __init__(self, out_dir):
+    self.final = pathlib.Path(out_dir).resolve()
+    self.tmp = self.final.with_name(f".{self.final.name}.partial")
+
+  def __enter__(self) -> pathlib.Path:
+    import shutil
+    if self.final.exists() and not self.final.is_dir():
+      from mjtrunk.errors import InputError
+      raise InputError(f"--out: {self.final} exists and is not a folder")
+    shutil.rmtree(self.tmp, ignore_errors=True)
+    self.tmp.mkdir(parents=True)
+    return self.tmp
+
+  def __exit__(self, exc_type, exc, tb):
+    import shutil
+    if exc_type is not None:
+      shutil.rmtree(self.tmp, ignore_errors=True)
+      return False
+    old = self.final.with_name(f".{self.final.name}.old")
+    if self.final.exists():
+      shutil.rmtree(old, ignore_errors=True)
+      self.final.rename(old)
+    self.tmp.rename(self.final)
+    shutil.rmtree(old, ignore_errors=True)
+    return False
+
+
+def _write_tables(folder: pathlib.Path, named_tables) -> None:
+  from mjtrunk._io import write_text_atomic
+  from mjtrunk.report import tables
+  folder.mkdir(parents=True, exist_ok=True)
+  for stem, title, table in named_tables:
+    write_text_atomic(folder / f"{stem}.csv", tables.to_csv(table))
+    write_text_atomic(folder / f"{stem}.md", tables.to_markdown(table, title))
+
+
+def _sim_sweep(runs: list[RunResult], path: str, varied: str, scale: float = 1.0) -> simulate.Sweep:
+  values = tuple(float(r.overrides[path]) * scale for r in runs)
+  rows = [{varied: v, **r.metrics} for v, r in zip(values, runs)]
+  return simulate.Sweep(varied, values, [r.simulation for r in runs], rows)
+
+
+def _flat_rows(runs: list[RunResult]) -> Table:
+  """One row per run: its overrides and scalar metrics."""
+  keys: list[str] = []
+  for r in runs:
+    for k, v in r.metrics.items():
+      if not isinstance(v, (dict, list)) and k not in keys:
+        keys.append(k)
+  axes = list(runs[0].overrides) if runs else []
+  header = axes + keys
+  return header, [[r.overrides[a] for a in axes] + [r.metrics.get(k) for k in keys] for r in runs]
+
+
+Table = tuple  # (header, rows), see mjtrunk.report.tables
+
+
+def _time_series_table(r: RunResult) -> Table:
+  if r.simulation is not None:
+    cols = r.simulation.time_series()
+  else:
+    t, a = r.planned.trajectory, r.planned.activations
+    cols = {"time_s": t.times_s, "flexion_rad": t.angles_rad[:, 0], "lateral_bending_rad": t.angles_rad[:, 1],
+            "twist_rad": t.angles_rad[:, 2], "torque_x_nm": t.torques_nm[:, 0], "torque_y_nm": t.torques_nm[:, 1],
+            "torque_z_nm": t.torques_nm[:, 2], "compression_n": r.planned.reaction.compression_n,
+            "anterior_shear_n": r.planned.reaction.anterior_shear_n,
+            "lateral_shear_n": r.planned.reaction.lateral_shear_n,
+            "stability_eigenvalue_nm_rad": a.lambda_min_nm_rad}
+    for j, name in enumerate(a.muscle_names):
+      cols[f"{name}_activation"] = a.activations[:, j]
+      cols[f"{name}_force_n"] = a.tensions_n[:, j]
+  header = list(cols)
+  return header, [list(row) for row in zip(*(np.asarray(cols[c]).tolist() for c in header))]
+
+
+def _variant_slug(overrides: dict) -> str:
+  if not overrides:
+    return "run"
+  parts = []
+  for path, value in overrides.items():
+    key = path.split(".")[-1]
+    parts.append(f"{key}-{_level_key(path, value)}")
+  return "_".join(parts).replace("/", "-")
+
+
+def _injury_section(title: str, assessment: dict) -> str:
+  return injury.markdown(assessment, title=title).replace("# ", "## ", 1)
+
+
+def write_run(s: scenario_mod.Scenario, out_dir, progress: bool = True) -> pathlib.Path:
+  """``mjtrunk run``: all runs of a scenario into ``out_dir`` (atomically).
+
+  Files: ``summary.json`` (provenance, the scenario, results nested by the
+  ``vary`` axes), ``report.md`` (injury report per run), ``tables/runs.csv``
+  (a row of scalar metrics per run), ``timeseries/<run>.csv``, ``figures/``
+  and ``README.md``.
+  """
+  from mjtrunk._io import csv_text, write_json_atomic, write_text_atomic
+  runs = run_scenario(s, progress=progress)
+  with _AtomicFolder(out_dir) as tmp:
+    summary = {"provenance": provenance({s.name: s}), "scenario": s.name,
+               "results": nest(runs, s["vary"])}
+    write_json_atomic(tmp / "summary.json", summary)
+    write_text_atomic(tmp / "tables" / "runs.csv", csv_text(*_flat_rows(runs)))
+    for r in runs:
+      write_text_atomic(tmp / "timeseries" / f"{_variant_slug(r.overrides)}.csv", csv_text(*_time_series_table(r)))
+    sections = [f"# {s.name}: L5/S1 injury report", "", s["description"] or "", ""]
+    for r in runs:
+      label = ", ".join(f"{k} = {v}" for k, v in r.overrides.items()) or s.name
+      source = "simulated movement" if r.simulation is not None else "planned movement (static optimization)"
+      sections.append(_injury_section(f"{label} ({source})", r.injury))
+    write_text_atomic(tmp / "report.md", "\n".join(sections))
+    _run_figures(s, runs, tmp / "figures")
+    write_text_atomic(tmp / "README.md", _RUN_README.format(name=s.name))
+  return pathlib.Path(out_dir)
+
+
+_RUN_README = """# mjtrunk run: {name}
+
+- `summary.json`: provenance (versions, model SHA-256, every parameter, seeds, date) and the results of each
+  run, nested by the scenario's `vary` axes; each holds the metrics of `mjtrunk trajectory` and
+  `mjtrunk activations` (planned runs) or `mjtrunk simulate` (simulated runs) and an `injury` table.
+- `report.md`: the L5/S1 injury report of each run (compression against the NIOSH limits, anterior shear
+  against Gallagher & Marras 2012, the stability margin, times of exceedances, the model's limitations).
+- `tables/runs.csv`: one row per run, its varied parameters and scalar metrics.
+- `timeseries/<run>.csv`: time series per run (angles, errors, activations, forces, L5/S1 loads; SI units
+  in the column names).
+- `figures/`: trajectories of the runs and, for simulated runs, the error against the plan.
+"""
+
+
+def _run_figures(s: scenario_mod.Scenario, runs: list[RunResult], folder: pathlib.Path) -> None:
+  from mjtrunk.report import trajectory_figures
+  folder.mkdir(parents=True, exist_ok=True)
+  trajectories = {}
+  for r in runs:
+    trajectories.setdefault(r.planned.trajectory.cost, r.planned.trajectory)
+  trajectory_figures.figure_trajectories(trajectories, path=folder / "trajectories.png")
+  simulated = [r for r in runs if r.simulation is not None]
+  if simulated:
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(8, 4))
+    ax = fig.subplots()
+    for r in simulated:
+      label = ", ".join(f"{k.split('.')[-1]} {v:g}" if isinstance(v, float) else f"{k.split('.')[-1]} {v}"
+                        for k, v in r.overrides.items()) or s.name
+      ax.plot(r.simulation.times_s, np.degrees(r.simulation.angle_error_rad), label=label)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("flexion error, actual - planned (deg)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / "angle_error.png", dpi=110)
+
+
+# --------------------------------------------------------------------------
+# The paper's five cases.
+# --------------------------------------------------------------------------
+
+def _close(fig) -> None:
+  import matplotlib.pyplot as plt
+  plt.close(fig)
+
+
+def _save_figure(fig, path: pathlib.Path) -> None:
+  from mjtrunk.report.trajectory_figures import save_figure
+  save_figure(fig, path)
+  _close(fig)
+
+
+def run_paper_cases(progress: bool = True) -> dict[str, list[RunResult]]:
+  """Cases 1-5 of the paper (:data:`PAPER_CASES`), sharing plans between them."""
+  from tqdm.auto import tqdm
+  plans: dict[str, PlannedMovement] = {}
+  out = {}
+  total = sum(len(paper_case(name).variants()) for name in PAPER_CASES)
+  with tqdm(total=total, desc="paper cases", unit="run", disable=not progress) as bar:
+    for name in PAPER_CASES:
+      s = paper_case(name)
+      runs = []
+      for overrides, v in s.variants():
+        bar.set_postfix_str(f"{name} {', '.join(f'{k.split(chr(46))[-1]}={x}' for k, x in overrides.items())}")
+        runs.append(run_one(v, overrides, plans))
+        bar.update(1)
+      out[name] = runs
+  return out
+
+
+def _by(runs: list[RunResult], **match) -> RunResult:
+  for r in runs:
+    if all(r.overrides.get(k) == v for k, v in match.items()):
+      return r
+  raise KeyError(match)
+
+
+def paper_figures(cases: dict[str, list[RunResult]], folder: pathlib.Path) -> list[pathlib.Path]:
+  """The paper's Figures 1-9 as PNG files in ``folder``."""
+  from mjtrunk import stability
+  from mjtrunk.report import activation_figures as af, simulation_figures as sf, trajectory_figures as tf
+  folder.mkdir(parents=True, exist_ok=True)
+  c1, c2, c3 = cases["case1"], cases["case2"], cases["case3"]
+  plain = {r.overrides["movement.cost"]: r for r in c1}
+  stable = {r.overrides["movement.cost"]: r for r in c2}
+  paths = []
+
+  def save(fig, name):
+    paths.append(folder / name)
+    _save_figure(fig, folder / name)
+
+  save(tf.figure_basis(4), "fig1_basis.png")
+  save(tf.figure_trajectories({c: r.planned.trajectory for c, r in plain.items()}), "fig2_trajectories.png")
+  pairs = {c: (plain[c].planned.activations, stable[c].planned.activations) for c in plain}
+  save(af.figure_activations(pairs), "fig3_activations.png")
+  save(af.figure_forces(pairs), "fig4_forces.png")
+  qs = sorted({r.overrides["activation.q"] for r in c3})
+  profiles_by_q, constrained = {}, {}
+  for cost in plain:
+    profiles_by_q[cost] = {}
+    for q in qs:
+      r = _by(c3, **{"movement.cost": cost, "activation.q": q, "activation.stability": False})
+      profiles_by_q[cost][q] = stability.stiffness_profile(TrunkModel(load_model(**r.planned.model_options)),
+                                                           r.planned.trajectory, r.planned.activations.activations,
+                                                           q=q)
+    pair = []
+    for flag in (False, True):
+      r = _by(c3, **{"movement.cost": cost, "activation.q": 4.0, "activation.stability": flag})
+      pair.append(stability.stiffness_profile(TrunkModel(load_model(**r.planned.model_options)),
+                                              r.planned.trajectory, r.planned.activations.activations, q=4.0))
+    constrained[cost] = tuple(pair)
+  save(af.figure_stiffness(profiles_by_q, constrained, q_constrained=4.0), "fig5_stiffness.png")
+  save(sf.figure_gain_sweep(_sim_sweep(cases["case4"], "reflex.gain", "gain")), "fig6_gain_sweep.png")
+  save(sf.figure_delay_sweep(_sim_sweep(cases["case5"], "reflex.delay_ms", "delay_s", 1e-3)), "fig7_delay_sweep.png")
+  save(af.figure_reactions({c: (plain[c].planned.reaction, stable[c].planned.reaction) for c in plain}),
+       "fig8_reactions.png")
+  mj = plain["min_jerk"].planned
+  arms = inverse.moment_arms_over_motion(TrunkModel(load_model(**mj.model_options)), mj.trajectory)
+  save(af.figure_moment_arms(mj.trajectory.times_s, arms, mj.activations.muscle_names, result=mj.activations),
+       "fig9_moment_arms.png")
+  return paths
+
+
+def paper_tables(cases: dict[str, list[RunResult]]) -> list[tuple[str, str, Table]]:
+  """``(file stem, title, table)`` of Tables 4-7 and the Case 3-5 result tables."""
+  from mjtrunk.report import tables
+  plain = {r.overrides["movement.cost"]: r for r in cases["case1"]}
+  stable = {r.overrides["movement.cost"]: r for r in cases["case2"]}
+  t4 = tables.table4({c: r.metrics for c, r in plain.items()})
+  t5 = tables.table5({c: r.metrics for c, r in plain.items()}, {c: r.metrics for c, r in stable.items()})
+  t6 = tables.table6_coefficients({c: r.planned.trajectory for c, r in plain.items()})
+  mj = plain["min_jerk"].scenario
+  t7 = tables.table7_boundary_polynomial(math.radians(mj["movement.start_deg"][0]),
+                                         math.radians(mj["movement.target_deg"][0]), mj["movement.duration_s"])
+  case3_header = ["cost", "q", "stability constraint", "min stability eigenvalue (N m/rad)",
+                  "frames with active stability", "infeasible frames", "mean compression (N)",
+                  "peak compression (N)"]
+  case3_rows = [[r.overrides["movement.cost"], r.overrides["activation.q"], r.overrides["activation.stability"],
+                 r.metrics["min_stability_eigenvalue_nm_rad"], r.metrics["frames_with_active_stability"],
+                 len(r.metrics["infeasible_frames"]), r.metrics["mean_compression_n"], r.metrics["peak_compression_n"]]
+                for r in cases["case3"]]
+  sim_keys = list(simulate.METRIC_KEYS)
+  case4 = (["gain"] + sim_keys, [[r.overrides["reflex.gain"]] + [r.metrics[k] for k in sim_keys]
+                                 for r in cases["case4"]])
+  case5 = (["delay_ms"] + sim_keys, [[r.overrides["reflex.delay_ms"]] + [r.metrics[k] for k in sim_keys]
+                                     for r in cases["case5"]])
+  return [("table4_kinematics", "Table 4: kinematics and kinetics per cost", t4),
+          ("table5_activations_loads", "Table 5: activations and L5/S1 loads without / with stability", t5),
+          ("table6_coefficients", "Table 6: optimized expansion coefficients (flexion)", t6),
+          ("table7_boundary_polynomial", "Table 7: boundary polynomial coefficients (flexion)", t7),
+          ("case3_stiffness", "Case 3: stability per cost and q", (case3_header, case3_rows)),
+          ("case4_gain", "Case 4: perturbation error per spindle gain (15 ms delay)", case4),
+          ("case5_delay", "Case 5: perturbation error per delay (G_s = 150)", case5)]
+
+
+def paper_summary(cases: dict[str, list[RunResult]]) -> dict:
+  """``summary.json`` of ``mjtrunk reproduce``: provenance and every case's nested metrics."""
+  scenarios = {name: paper_case(name) for name in cases}
+  return {"provenance": provenance(scenarios),
+          "cases": {name: nest(runs, scenarios[name]["vary"]) for name, runs in cases.items()}}
+
+
+def reproduce(out_dir, progress: bool = True, extra_writers=()) -> pathlib.Path:
+  """``mjtrunk reproduce``: the paper's five cases, figures, tables and report into ``out_dir``.
+
+  ``extra_writers`` are callables ``f(folder)`` run inside the temporary
+  output folder before it is renamed into place (the CLI adds the videos).
+  """
+  from mjtrunk._io import write_json_atomic, write_text_atomic
+  from mjtrunk.report import tables
+  cases = run_paper_cases(progress)
+  with _AtomicFolder(out_dir) as tmp:
+    write_json_atomic(tmp / "summary.json", paper_summary(cases))
+    named = paper_tables(cases)
+    _write_tables(tmp / "tables", named)
+    write_text_atomic(tmp / "tables" / "tables.md", tables.markdown_tables([(t, tab) for _, t, tab in named]))
+    paper_figures(cases, tmp / "figures")
+    stable_mj = _by(cases["case2"], **{"movement.cost": "min_jerk"})
+    plain_mj = _by(cases["case1"], **{"movement.cost": "min_jerk"})
+    case4_150 = _by(cases["case4"], **{"reflex.gain": 150.0})
+    report = ["# mjtrunk reproduction of Vakilzadeh et al. (2015): L5/S1 injury report", "",
+              _injury_section("Case 1, minimum jerk, without the stability constraint (plan)", plain_mj.injury),
+              _injury_section("Case 2, minimum jerk, with the stability constraint at q = 4 (plan)", stable_mj.injury),
+              _injury_section("Case 4, minimum jerk, G_s = 150, 15 ms, 30 N m flexion perturbation (simulated)",
+                              case4_150.injury)]
+    write_text_atomic(tmp / "report.md", "\n".join(report))
+    for writer in extra_writers:
+      writer(tmp)
+    write_text_atomic(tmp / "README.md", _REPRODUCE_README)
+  return pathlib.Path(out_dir)
+
+
+_REPRODUCE_README = """# mjtrunk reproduce: the five cases of Vakilzadeh et al. (2015)
+
+Made by `mjtrunk reproduce` (the scenarios are `examples/case1_costs.toml` ... `examples/case5_delay.toml`).
+
+- `summary.json`: `provenance` (mjtrunk and MuJoCo versions, the model file's SHA-256, every parameter of
+  every case, seeds, date) and `cases`: `case1`/`case2` {cost: trajectory + activation metrics},
+  `case3` {cost: {q: {without_stability, with_stability}}}, `case4` {"gain": {G_s: simulation metrics}},
+  `case5` {"delay_ms": {delay: simulation metrics}}; each entry also has an `injury` table. The metric keys are
+  those printed by `mjtrunk trajectory`, `mjtrunk activations` and `mjtrunk simulate --json`.
+- `figures/fig1_basis.png` ... `fig9_moment_arms.png`: the paper's Figures 1-9 (basis functions; optimal
+  trajectories; activations and forces without/with stability; stiffness vs q and vs the minimum required;
+  perturbation error per gain and per delay; L5/S1 reaction forces; moment arms and R-IO1/R-EO1 activity).
+- `tables/`: Table 4 (kinematics/kinetics per cost), Table 5 (activations and L5/S1 loads without/with
+  stability), Tables 6-7 (expansion and boundary-polynomial coefficients), and the Case 3-5 result tables, each
+  as CSV and Markdown; `tables/tables.md` has them all.
+- `report.md`: L5/S1 compression and shear against the NIOSH limits and Gallagher & Marras (2012), the
+  stability margin and the model's limitations.
+- `videos/` (unless `--no-video`): Case 4 at G_s = 150 and the unperturbed min-jerk movement, and a strip of
+  stills of the perturbation response.
+"""
