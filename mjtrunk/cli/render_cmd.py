@@ -9,7 +9,6 @@ of :meth:`mjtrunk.scenario.Scenario.variants`).
 
 from __future__ import annotations
 
-import math
 
 from mjtrunk.cli import common
 from mjtrunk.errors import InputError
@@ -86,52 +85,17 @@ def _label(scn) -> str:
   return "" if label == "scenario" else label
 
 
-def planned_input(scn):
-  """The planned movement of a scenario with its feed-forward activations (no simulation)."""
-  from mjtrunk import activation, trajectory
-  from mjtrunk.model import TrunkModel
-  from mjtrunk.render import RenderInput
-  model = TrunkModel()
-  traj = trajectory.optimize(scn["movement.cost"], start=[math.radians(a) for a in scn["movement.start_deg"]],
-                             target=[math.radians(a) for a in scn["movement.target_deg"]],
-                             duration_s=scn["movement.duration_s"], n_basis=scn["movement.n_basis"],
-                             dt_s=scn["movement.dt_s"], model=model.model)
-  acts = activation.static_optimization(model, traj, stability_constraint=scn["activation.stability"],
-                                        q=scn["activation.q"])
-  return RenderInput(times_s=traj.times_s, qpos=traj.qpos, activations=acts.activations,
-                     case=(_label(scn) + " (planned)").strip())
-
-
-def simulated_input(scn):
-  """Plan and simulate a scenario with :mod:`mjtrunk.simulate`, as a :class:`mjtrunk.render.RenderInput`.
-
-  Uses: movement (cost, start, target, duration), activation (stability, q),
-  reflex (enabled, gain, delay), perturbations and activation dynamics.
-  Decision: ``load`` and ``body`` are not applied here (the simulator builds
-  its own model); a scenario that sets them is refused rather than rendered
-  wrongly. Hook for issue 6: once a scenario runner exists, call it here.
-  """
-  from mjtrunk import render, scenario, simulate
-  if scn["load.mass_kg"] != 0 or scn["body.mass_kg"] != scenario.default()["body.mass_kg"]:
-    raise InputError("load/body: mjtrunk render does not simulate hand loads or body-mass scaling yet; "
-                     "remove [load] and [body] from the scenario")
-  plan = simulate.make_plan(scn["movement.cost"], target=tuple(math.radians(a) for a in scn["movement.target_deg"]),
-                            duration_s=scn["movement.duration_s"],
-                            start=tuple(math.radians(a) for a in scn["movement.start_deg"]),
-                            stability_constraint=scn["activation.stability"], q=scn["activation.q"])
-  perturbations = tuple(simulate.Perturbation(tuple(p["moment_nm"]), p["start_s"], p["duration_s"])
-                        for p in scn["perturbation"])
-  result = simulate.simulate(plan, reflex=scn["reflex.enabled"], gain=scn["reflex.gain"],
-                             delay_s=scn["reflex.delay_ms"] / 1000.0, perturbations=perturbations,
-                             activation_dynamics=scn["simulation.activation_dynamics"], compute_stability=False)
-  return render.from_simulation(result, case=_label(scn))
-
-
 def build_input(scn):
-  """What to render for a scenario: the closed-loop simulation, or the plan when ``simulation.enabled`` is false."""
-  if not scn["simulation.enabled"]:
-    return planned_input(scn)
-  return simulated_input(scn)
+  """What to render for a scenario, via :func:`mjtrunk.experiments.run_one` (so hand loads,
+  body-mass scaling and every scenario field apply): the closed-loop simulation, or the plan
+  with its feed-forward activations when ``simulation.enabled`` is false."""
+  from mjtrunk import experiments, render
+  result = experiments.run_one(scn)
+  if result.simulation is not None:
+    return render.from_simulation(result.simulation, case=_label(scn))
+  traj, acts = result.planned.trajectory, result.planned.activations
+  return render.RenderInput(times_s=traj.times_s, qpos=traj.qpos, activations=acts.activations,
+                            case=(_label(scn) + " (planned)").strip())
 
 
 def run(args) -> int:
