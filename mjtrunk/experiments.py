@@ -44,17 +44,27 @@ PAPER_COSTS = ("min_peak_torque", "min_jerk", "min_energy")
 _CASE_MOVEMENT = {"target_deg": [60.0, 0.0, 0.0], "duration_s": 1.0}
 _PAPER_PERTURBATION = [{"moment_nm": [0.0, 30.0, 0.0], "start_s": 0.15, "duration_s": 0.07}]
 PAPER_CASES: dict[str, dict] = {
-    "case1": {"name": "case1", "movement": _CASE_MOVEMENT, "activation": {"stability": False, "q": 4.0},
+    "case1": {"name": "case1", "description":
+                  "Upright to 60 deg flexion in 1 s; min peak torque, min jerk, min energy; no stability constraint.",
+              "movement": _CASE_MOVEMENT, "activation": {"stability": False, "q": 4.0},
               "simulation": {"enabled": False}, "vary": {"movement.cost": list(PAPER_COSTS)}},
-    "case2": {"name": "case2", "movement": _CASE_MOVEMENT, "activation": {"stability": True, "q": 4.0},
+    "case2": {"name": "case2", "description":
+                  "As case 1, with the spinal-stability constraint H(alpha) >= eps I at q = 4.",
+              "movement": _CASE_MOVEMENT, "activation": {"stability": True, "q": 4.0},
               "simulation": {"enabled": False}, "vary": {"movement.cost": list(PAPER_COSTS)}},
-    "case3": {"name": "case3", "movement": _CASE_MOVEMENT, "simulation": {"enabled": False},
+    "case3": {"name": "case3", "description":
+                  "Stiffness coefficient q swept for each cost, with and without the stability constraint.",
+              "movement": _CASE_MOVEMENT, "simulation": {"enabled": False},
               "vary": {"movement.cost": list(PAPER_COSTS), "activation.q": [4.0, 10.0, 20.0, 40.0],
                        "activation.stability": [False, True]}},
-    "case4": {"name": "case4", "movement": {**_CASE_MOVEMENT, "cost": "min_jerk"},
+    "case4": {"name": "case4", "description":
+                  "Min-jerk flexion; spindle reflex with 15 ms delay; gains 0, 100, 150, 200, 600.",
+              "movement": {**_CASE_MOVEMENT, "cost": "min_jerk"},
               "reflex": {"enabled": True, "delay_ms": 15.0}, "perturbation": _PAPER_PERTURBATION,
               "vary": {"reflex.gain": [0.0, 100.0, 150.0, 200.0, 600.0]}},
-    "case5": {"name": "case5", "movement": {**_CASE_MOVEMENT, "cost": "min_jerk"},
+    "case5": {"name": "case5", "description":
+                  "Min-jerk flexion; spindle gain 150; delays 0, 15, 30 ms.",
+              "movement": {**_CASE_MOVEMENT, "cost": "min_jerk"},
               "reflex": {"enabled": True, "gain": 150.0}, "perturbation": _PAPER_PERTURBATION,
               "vary": {"reflex.delay_ms": [0.0, 15.0, 30.0]}},
 }

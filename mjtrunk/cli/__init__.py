@@ -55,6 +55,9 @@ def main(argv: list[str] | None = None) -> int:
   except NumericalError as e:
     print(f"mjtrunk {args.command}: numerical failure: {e}", file=sys.stderr)
     return 1
+  except BrokenPipeError:  # e.g. `mjtrunk ... --json | head`
+    sys.stderr.close()
+    return 0
   except KeyboardInterrupt:
     print(f"mjtrunk {args.command}: interrupted; nothing half-written was kept", file=sys.stderr)
     return 130

@@ -30,7 +30,7 @@ def add_task_arguments(p) -> None:
   p.add_argument("--target-deg", type=float, nargs=3, default=(60.0, 0.0, 0.0),
                  metavar=("FLEX", "LAT", "TWIST"), help="final posture, degrees (default 60 0 0)")
   p.add_argument("--duration", type=float, default=1.0, help="movement time, s (default 1)")
-  p.add_argument("--dt", type=float, default=0.01, help="time step of the frames, s (default 0.01)")
+  p.add_argument("--dt", type=float, default=0.001, help="time step of the frames, s (default 0.001, the planner's grid)")
   p.add_argument("--model", help="MJCF file (default: the packaged trunk18.xml)")
 
 
