@@ -8,7 +8,7 @@ scenario files (keys end in ``_deg``); everything else is SI, as the key
 suffixes say. Every field is optional; defaults are the paper's task
 (upright to 60 deg flexion in 1 s, minimum jerk) with no perturbation.
 
-Example (``examples/case4_gain150.toml``)::
+Example (one run of the paper's Case 4)::
 
     name = "case4-gain150"
     [movement]
@@ -52,7 +52,7 @@ key                                type        default           allowed
 ``perturbation[i].duration_s``     number      (required)        > 0
 ``load.mass_kg``                   number      0                 [0, 100]
 ``load.position_m``                3 numbers   [0.35, 0, 0.25]   trunk frame, within 1 m
-``body.mass_kg``                   number      35                [10, 200]
+``body.mass_kg``                   number      35                [10, 200] (the trunk's mass)
 ``vary``                           table       {}                key path -> list of values
 =================================  ==========  ================  ==============================
 
