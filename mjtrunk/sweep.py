@@ -4,7 +4,7 @@ A sweep file (TOML) names a base scenario and axes over any scenario field
 (key paths as in :mod:`mjtrunk.scenario`, list indices allowed)::
 
     name = "gain-delay"
-    base = "case4_gain.toml"        # relative to the sweep file; or an inline [base] table
+    base = "case4_base.toml"        # relative to the sweep file; or an inline [base] table
     seed = 0                        # seeds the random design
 
     [grid]                          # values lists: the Cartesian product, in the order written
@@ -19,43 +19,69 @@ A sweep file (TOML) names a base scenario and axes over any scenario field
 
 With both ``grid`` and ``random``, every grid point is crossed with every
 random sample. Every run is validated before any is started, so a bad axis
-name or range fails at once with the clean one-line error.
+name, value or range fails at once with the clean one-line error. The base
+scenario must not have a ``vary`` table (the axes belong in ``[grid]``).
 
-Results (``OUT/results.csv``) have one row per run: ``run_id`` (a hash of the
-run's full scenario), the axis values, the seed, ``plan_key``, the metrics of
-``mjtrunk simulate`` and the injury flags. Rows are appended, one complete
-line per write, as runs finish; re-running the same command skips runs whose
-``run_id`` is already there, so a killed sweep loses at most the runs in
-flight. ``OUT/aggregate.json`` and ``OUT/report.md`` give the probability of
-exceeding each injury limit with a Wilson 95% interval, and ``OUT/figures``
-a heat map of the final angle error over the first two grid axes.
+Results (``OUT/results.csv``) have one row per run (columns :func:`header`):
+``run_id`` (a hash of the run's full scenario), the axis values, the seed,
+``plan_key``, the metrics of ``mjtrunk simulate`` and the injury flags
+(:data:`mjtrunk.experiments.SWEEP_METRIC_KEYS`), and ``error`` (empty, or the
+one-line :class:`~mjtrunk.errors.NumericalError` of a run that could not be
+simulated, e.g. an infeasible plan). Rows are appended as runs finish, one
+complete line per ``write`` (``O_APPEND``, then ``fsync``); re-running the
+same command skips runs whose ``run_id`` is already there, so a killed sweep
+loses at most the runs in flight. ``OUT/aggregate.json`` and
+``OUT/report.md`` give the probability of exceeding each injury limit with a
+Wilson 95% interval, and ``OUT/figures`` a heat map of the final angle error
+over gain x delay (or the first two grid axes), or a scatter plot over the
+first two random axes.
 
 Plans (trajectory + feed-forward activations) are computed once per distinct
-planning input in the parent process and shared with the runs that need
-them; workers compile each distinct model once (cached per worker process).
-Each run is deterministic, so every backend gives the same table.
+planning input (:func:`mjtrunk.experiments.plan_key`): a plan shared by
+several runs is made first, on the backend, and sent to each of them; a plan
+used by one run only is made inside that run's task. Workers compile each
+distinct model once (:func:`mjtrunk.simulate.model_for` is cached per worker
+process; :class:`SweepSummary` reports the compiles per worker). Each run is
+deterministic, so every backend gives the same table, except
+``realtime_factor`` (:data:`WALL_TIME_COLUMNS`), a wall-time measurement that
+``mjtrunk simulate`` reports and that differs from run to run.
+
+Decision: the run id hashes the run's full scenario except ``name`` and
+``description`` (labels that change no result), so renaming a sweep or its
+base keeps finished runs.
+Decision: Latin hypercube values are rounded to 6 significant digits, so
+run ids and the CSV do not depend on the last bits of the design's
+arithmetic.
+Decision: a run that fails with a NumericalError is a finished run (a row
+with ``error`` set and no metrics) and is not retried on resume; any other
+exception aborts the sweep (rows written so far are kept).
+Decision: exceedance probabilities are over the runs with metrics (the
+``error`` runs are counted separately); diverged runs are included with the
+loads they reached before diverging.
 """
 
 from __future__ import annotations
 
-import concurrent.futures
 import csv
 import dataclasses
 import hashlib
 import io
+import itertools
 import json
 import math
 import multiprocessing
 import os
 import pathlib
+import signal
 import sys
-from typing import Any, Iterable
+import time
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
 from mjtrunk import experiments, scenario as scenario_mod
 from mjtrunk._io import write_json_atomic, write_text_atomic
-from mjtrunk.errors import InputError
+from mjtrunk.errors import InputError, NumericalError
 from mjtrunk.report import injury
 
 if sys.version_info >= (3, 11):
@@ -65,11 +91,15 @@ else:  # pragma: no cover
 
 BACKENDS = ("serial", "process", "ray")
 RESULTS_FILE = "results.csv"
+WALL_TIME_COLUMNS = ("realtime_factor",)
+"""Columns that measure wall time: they differ between backends and reruns (exclude them when comparing)."""
+LHS_SIGNIFICANT_DIGITS = 6
+_UNHASHED = ("name", "description")
 
 
 @dataclasses.dataclass(frozen=True)
 class Run:
-  """One run of a sweep: its id, axis values and validated scenario."""
+  """One run of a sweep: its id, axis values (as validated) and scenario."""
 
   run_id: str
   params: dict[str, Any]
@@ -82,43 +112,65 @@ class Run:
 
 @dataclasses.dataclass(frozen=True)
 class Sweep:
+  """A validated sweep: base scenario, grid axes, random ranges and design seed."""
+
   name: str
   base: scenario_mod.Scenario
   grid: dict[str, list]
   ranges: dict[str, tuple[float, float]]
   samples: int
   seed: int
+  description: str = ""
 
   @property
   def axes(self) -> list[str]:
-    return list(self.grid) + [k for k in self.ranges if k not in self.grid]
+    return list(self.grid) + list(self.ranges)
+
+  def to_dict(self) -> dict:
+    return {"name": self.name, "description": self.description, "seed": self.seed,
+            "base": {k: v for k, v in self.base.to_dict().items() if k != "vary"},
+            "grid": self.grid, "random": {"samples": self.samples, "ranges": {k: list(v) for k, v in
+                                                                              self.ranges.items()}}}
 
 
 def run_id_of(s: scenario_mod.Scenario) -> str:
-  """A stable 16-hex-digit hash of a run's full scenario."""
-  canonical = json.dumps(s.to_dict(), sort_keys=True, separators=(",", ":"))
+  """A stable 16-hex-digit hash of a run's full scenario (without its name and description)."""
+  data = {k: v for k, v in s.to_dict().items() if k not in _UNHASHED}
+  canonical = json.dumps(data, sort_keys=True, separators=(",", ":"))
   return hashlib.sha256(canonical.encode()).hexdigest()[:16]
 
 
-def _check_axis(path: str) -> None:
+def _check_axis(where: str, path: str, number_only: bool = False) -> None:
   field = scenario_mod.field_at(path)
-  if field is None or path in ("name", "description"):
-    raise InputError(f"{path}: not a scenario field; expected a key path such as reflex.gain "
+  if field is None or path in _UNHASHED or path == "vary":
+    raise InputError(f"{where}.{path}: not a scenario field; expected a key path such as reflex.gain "
                      "or perturbation[0].moment_nm[1]")
+  if number_only and field.kind != "number":
+    raise InputError(f"{where}.{path}: a range needs a number field, this is a {field.kind} field; "
+                     "put its values in [grid]")
 
 
-def from_dict(table: dict, base_dir: pathlib.Path = pathlib.Path(".")) -> Sweep:
-  """Validate a parsed sweep table (see the module docstring)."""
+def _is_number(x) -> bool:
+  return not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x)
+
+
+def from_dict(table: dict, base_dir: str | os.PathLike = ".") -> Sweep:
+  """Validate a parsed sweep table (see the module docstring); raises InputError."""
   if not isinstance(table, dict):
     raise InputError("sweep: expected a table")
-  allowed = {"name", "description", "base", "seed", "grid", "random"}
+  allowed = ("name", "description", "base", "seed", "grid", "random")
   for key in table:
     if key not in allowed:
-      raise InputError(f"{key}: unknown key; expected one of {', '.join(sorted(allowed))}")
+      raise InputError(f"{key}: unknown key; expected one of {', '.join(allowed)}")
+  name = table.get("name", "sweep")
+  if not isinstance(name, str) or not scenario_mod._NAME_RE.match(name):
+    raise InputError(f"name: expected 1-80 letters, digits, '-', '_' or '.', got {name!r}")
+  description = table.get("description", "")
+  if not isinstance(description, str):
+    raise InputError(f"description: expected a string, got {description!r}")
   base = table.get("base", {})
   if isinstance(base, str):
-    path = (base_dir / base).resolve()
-    base_scenario = scenario_mod.load(path)
+    base_scenario = scenario_mod.load(pathlib.Path(base_dir) / base)
   elif isinstance(base, dict):
     base_scenario = scenario_mod.from_dict(base)
   else:
@@ -128,13 +180,20 @@ def from_dict(table: dict, base_dir: pathlib.Path = pathlib.Path(".")) -> Sweep:
   seed = table.get("seed", 0)
   if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
     raise InputError(f"seed: expected an integer >= 0, got {seed!r}")
+
   grid = table.get("grid", {})
   if not isinstance(grid, dict):
     raise InputError("grid: expected a table of key path -> list of values")
   for path, values in grid.items():
-    _check_axis(path)
+    _check_axis("grid", path)
     if not isinstance(values, list) or not values:
       raise InputError(f"grid.{path}: expected a non-empty list of values")
+    for i, value in enumerate(values):  # each value must be valid on its own
+      try:
+        base_scenario.replace({path: value})
+      except InputError as e:
+        raise InputError(f"grid.{path}[{i}]: {e}") from None
+
   random = table.get("random", {})
   if not isinstance(random, dict):
     raise InputError("random: expected a table with samples and ranges")
@@ -142,34 +201,35 @@ def from_dict(table: dict, base_dir: pathlib.Path = pathlib.Path(".")) -> Sweep:
     if key not in ("samples", "ranges", "design"):
       raise InputError(f"random.{key}: unknown key; expected one of design, ranges, samples")
   if random.get("design", "lhs") != "lhs":
-    raise InputError(f"random.design: expected 'lhs', got {random.get('design')!r}")
+    raise InputError(f"random.design: expected 'lhs' (Latin hypercube), got {random.get('design')!r}")
+  raw_ranges = random.get("ranges", {})
+  if not isinstance(raw_ranges, dict):
+    raise InputError("random.ranges: expected a table of key path -> [low, high]")
   ranges = {}
-  for path, bounds in random.get("ranges", {}).items():
-    _check_axis(path)
+  for path, bounds in raw_ranges.items():
+    _check_axis("random.ranges", path, number_only=True)
     if path in grid:
       raise InputError(f"random.ranges.{path}: already a grid axis")
-    if (not isinstance(bounds, list) or len(bounds) != 2
-        or any(isinstance(b, bool) or not isinstance(b, (int, float)) or not math.isfinite(b) for b in bounds)
-        or not bounds[0] < bounds[1]):
+    if not isinstance(bounds, list) or len(bounds) != 2 or not all(map(_is_number, bounds)) \
+        or not bounds[0] < bounds[1]:
       raise InputError(f"random.ranges.{path}: expected [low, high] with low < high, got {bounds!r}")
     for bound in bounds:  # the ends must be valid values of the field
       try:
         base_scenario.replace({path: float(bound)})
       except InputError as e:
-        raise InputError(f"random.ranges.{path}: {bound!r} is out of range ({e})") from None
+        raise InputError(f"random.ranges.{path}: {bound!r} is not a valid value ({e})") from None
     ranges[path] = (float(bounds[0]), float(bounds[1]))
-  samples = random.get("samples", 0 if not ranges else None)
-  if ranges and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 1):
-    raise InputError(f"random.samples: expected an integer >= 1, got {samples!r}")
-  if not ranges and random.get("samples"):
+  samples = random.get("samples")
+  if ranges:
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+      raise InputError(f"random.samples: expected an integer >= 1, got {samples!r}")
+  elif samples is not None:
     raise InputError("random.ranges: expected at least one range when random.samples is given")
-  name = table.get("name", "sweep")
-  if not isinstance(name, str) or not scenario_mod._NAME_RE.match(name):
-    raise InputError("name: expected 1-80 letters, digits, '-', '_' or '.'")
-  return Sweep(name, base_scenario, grid, ranges, samples or 0, seed)
+  return Sweep(name, base_scenario, dict(grid), ranges, samples or 0, seed, description)
 
 
 def load(path: str | os.PathLike) -> Sweep:
+  """Read and validate a sweep file (TOML); a relative ``base`` is relative to the file."""
   path = pathlib.Path(path)
   if not path.is_file():
     raise FileNotFoundError(f"sweep: no such file {path}")
@@ -181,210 +241,421 @@ def load(path: str | os.PathLike) -> Sweep:
 
 
 def latin_hypercube(n: int, ranges: dict[str, tuple[float, float]], seed: int) -> list[dict[str, float]]:
-  """A seeded Latin hypercube of ``n`` points over ``ranges`` (scipy.stats.qmc)."""
+  """A seeded Latin hypercube of ``n`` points over ``ranges`` (scipy.stats.qmc).
+
+  Values are rounded to :data:`LHS_SIGNIFICANT_DIGITS` significant digits.
+  The design depends on ``seed`` and SciPy's generator (stable within a SciPy
+  version).
+  """
   from scipy.stats import qmc
-  unit = qmc.LatinHypercube(d=len(ranges), seed=np.random.default_rng(seed)).random(n)
+  try:
+    sampler = qmc.LatinHypercube(d=len(ranges), rng=np.random.default_rng(seed))
+  except TypeError:  # SciPy < 1.15 names the generator ``seed``
+    sampler = qmc.LatinHypercube(d=len(ranges), seed=np.random.default_rng(seed))
+  unit = sampler.random(n)
   lows = np.array([lo for lo, _ in ranges.values()])
   highs = np.array([hi for _, hi in ranges.values()])
   points = qmc.scale(unit, lows, highs)
-  return [dict(zip(ranges, map(float, row))) for row in points]
+  digits = LHS_SIGNIFICANT_DIGITS
+  rounded = [[float(f"{v:.{digits}g}") for v in row] for row in points]
+  return [dict(zip(ranges, map(lambda v, lo, hi: min(max(v, lo), hi), row, lows, highs))) for row in rounded]
 
 
 def expand(sweep: Sweep) -> list[Run]:
-  """All runs of a sweep, validated (raises InputError before anything runs)."""
-  import itertools
+  """All runs of a sweep in design order, validated (raises InputError before anything runs).
+
+  Runs whose scenarios coincide (same run id) are kept once.
+  """
   grid_points = [dict(zip(sweep.grid, combo)) for combo in itertools.product(*sweep.grid.values())]
   random_points = latin_hypercube(sweep.samples, sweep.ranges, sweep.seed) if sweep.ranges else [{}]
   runs, seen = [], set()
   for g in grid_points:
     for r in random_points:
-      params = {**g, **r}
-      s = sweep.base.replace(params)
+      overrides = {**g, **r}
+      try:
+        s = sweep.base.replace(overrides)
+      except InputError as e:
+        point = ", ".join(f"{k} = {v!r}" for k, v in overrides.items())
+        raise InputError(f"run ({point}): {e}") from None
       run_id = run_id_of(s)
       if run_id in seen:
         continue
       seen.add(run_id)
-      runs.append(Run(run_id, params, s))
+      runs.append(Run(run_id, {k: s[k] for k in overrides}, s))
   return runs
 
 
+def header(sweep: Sweep) -> list[str]:
+  """Columns of the results table."""
+  seed = [] if "seed" in sweep.axes else ["seed"]
+  return ["run_id", *sweep.axes, *seed, "plan_key", *experiments.SWEEP_METRIC_KEYS, "error"]
+
+
 # --------------------------------------------------------------------------
-# Execution.
+# Tasks (module-level plain functions: picklable, and wrapped with ray.remote by the Ray backend).
 # --------------------------------------------------------------------------
 
-def _execute(scenario_data: dict, plan) -> dict:
-  """Worker entry point: one run -> its metrics row (plain Python types)."""
-  return experiments.sweep_metrics(scenario_mod.Scenario(scenario_data), plan)
+def _compiles() -> int:
+  from mjtrunk import simulate
+  return simulate._compiled.cache_info().misses
 
 
-def _execute_chunk(items: list[tuple[str, dict]], plan) -> list[tuple[str, dict]]:
-  return [(run_id, _execute(data, plan)) for run_id, data in items]
+def _plan_task(scenario_data: dict) -> tuple[str, Any, str | None]:
+  """Make one plan: ``(plan key, plan or None, error or None)``."""
+  s = scenario_mod.Scenario(scenario_data)
+  try:
+    return experiments.plan_key(s), experiments.make_plan(s), None
+  except NumericalError as e:
+    return experiments.plan_key(s), None, str(e)
 
 
-def _plans_for(runs: list[Run], progress: bool) -> tuple[dict[str, Any], dict[str, str]]:
-  """Compute each distinct plan once; returns (plans by key, plan key by run id)."""
-  from tqdm.auto import tqdm
-  keys = {r.run_id: experiments.plan_key(r.scenario) for r in runs}
-  plans: dict[str, Any] = {}
-  first = {}
-  for r in runs:
-    first.setdefault(keys[r.run_id], r)
-  for key, r in tqdm(first.items(), desc="plans", unit="plan", disable=not progress):
-    plans[key] = experiments.make_plan(r.scenario)
-  return plans, keys
+def _run_task(run_id: str, scenario_data: dict, plan) -> tuple[str, dict | None, str | None, tuple[int, int]]:
+  """One run: ``(run id, metrics or None, error or None, (worker pid, models compiled))``.
+
+  ``plan`` is the run's plan, or None to make it here (a plan of this run only).
+  """
+  before = _compiles()
+  s = scenario_mod.Scenario(scenario_data)
+  try:
+    if plan is None:
+      plan = experiments.make_plan(s)
+    metrics, error = experiments.sweep_metrics(s, plan), None
+  except NumericalError as e:
+    metrics, error = None, str(e)
+  return run_id, metrics, error, (os.getpid(), _compiles() - before)
 
 
-def _read_done(path: pathlib.Path) -> set[str]:
-  """Run ids already in the results file; a torn last line (killed mid-write) is dropped."""
-  if not path.exists():
+# --------------------------------------------------------------------------
+# Backends: each maps a task over argument tuples and yields results as they finish.
+# --------------------------------------------------------------------------
+
+class _Serial:
+  workers = 1
+
+  def map_unordered(self, fn: Callable, items: list[tuple]) -> Iterator:
+    for item in items:
+      yield fn(*item)
+
+  def put(self, obj):
+    return obj
+
+  def close(self, ok: bool = True) -> None:
+    pass
+
+
+def _star(args):
+  fn, item = args
+  return fn(*item)
+
+
+def _ignore_sigint() -> None:
+  # Ctrl-C goes to the parent, which terminates the workers; the runs in flight are lost, nothing else.
+  signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _Process:
+  """A multiprocessing pool ("fork" on Linux, "spawn" elsewhere), one task per run."""
+
+  def __init__(self, workers: int | None):
+    self.workers = workers or os.cpu_count() or 1
+    method = "fork" if sys.platform.startswith("linux") else "spawn"
+    self.pool = multiprocessing.get_context(method).Pool(self.workers, initializer=_ignore_sigint)
+
+  def map_unordered(self, fn: Callable, items: list[tuple]) -> Iterator:
+    return self.pool.imap_unordered(_star, [(fn, item) for item in items], chunksize=1)
+
+  def put(self, obj):
+    return obj
+
+  def close(self, ok: bool = True) -> None:
+    if ok:
+      self.pool.close()
+    else:
+      self.pool.terminate()
+    self.pool.join()
+
+
+class _Ray:
+  """Ray tasks: ``ray.remote`` wraps the plain task functions here, at the call site."""
+
+  def __init__(self, workers: int | None, address: str | None):
+    try:
+      import ray
+    except ImportError:
+      raise InputError("backend: 'ray' needs Ray; install it with pip install 'mjtrunk[ray]'") from None
+    import logging
+    self.ray = ray
+    self.started_here = not ray.is_initialized()
+    if self.started_here:
+      address = address or os.environ.get("RAY_ADDRESS") or None
+      if address:
+        ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
+      else:
+        ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False, log_to_driver=False,
+                 logging_level=logging.WARNING)
+    self.workers = workers or int(ray.cluster_resources().get("CPU", 1))
+    self.remote: dict[Callable, Any] = {}
+
+  def map_unordered(self, fn: Callable, items: list[tuple]) -> Iterator:
+    if fn not in self.remote:
+      self.remote[fn] = self.ray.remote(fn)
+    pending = [self.remote[fn].remote(*item) for item in items]
+    while pending:
+      ready, pending = self.ray.wait(pending, num_returns=1)
+      yield self.ray.get(ready[0])
+
+  def put(self, obj):
+    return self.ray.put(obj)
+
+  def close(self, ok: bool = True) -> None:
+    if self.started_here:
+      self.ray.shutdown()
+
+
+def _backend(name: str, workers: int | None, address: str | None):
+  if name == "serial":
+    return _Serial()
+  if name == "process":
+    return _Process(workers)
+  return _Ray(workers, address)
+
+
+# --------------------------------------------------------------------------
+# The results file.
+# --------------------------------------------------------------------------
+
+def _csv_line(values: Iterable) -> str:
+  buf = io.StringIO()
+  csv.writer(buf, lineterminator="\n").writerow(values)
+  return buf.getvalue()
+
+
+def _cell(v):
+  if isinstance(v, (bool, np.bool_)):
+    return str(bool(v))
+  if isinstance(v, (float, np.floating)):
+    return repr(float(v))
+  if isinstance(v, (int, np.integer)):
+    return str(int(v))
+  if isinstance(v, (list, tuple, np.ndarray)):
+    return json.dumps(np.asarray(v).tolist())
+  return "" if v is None else str(v)
+
+
+def _prepare_results(path: pathlib.Path, columns: list[str]) -> set[str]:
+  """Create or repair the results file; returns the run ids already in it.
+
+  A torn last line (a write cut short) and any row with the wrong number of
+  cells are dropped, and repeated run ids kept once, by rewriting the file
+  atomically. An existing file with other columns is an InputError.
+  """
+  text = path.read_text(encoding="utf-8") if path.exists() else ""
+  clean = text[: text.rfind("\n") + 1]  # up to the last complete line
+  lines = clean.splitlines(keepends=True)
+  if not lines:
+    write_text_atomic(path, _csv_line(columns))
     return set()
-  text = path.read_text()
-  if text and not text.endswith("\n"):
-    text = text[: text.rfind("\n") + 1]
-    write_text_atomic(path, text)
-  rows = list(csv.DictReader(io.StringIO(text)))
-  return {row["run_id"] for row in rows}
+  existing = next(csv.reader([lines[0]]))
+  if existing != columns:
+    raise InputError(f"--out: {path} holds the results of a sweep with other columns "
+                     f"({', '.join(existing[:4])}, ...); choose another --out")
+  kept, done = [lines[0]], set()
+  for line in lines[1:]:
+    cells = next(csv.reader([line]), [])
+    if len(cells) != len(columns) or not cells[0] or cells[0] in done:
+      continue
+    done.add(cells[0])
+    kept.append(line)
+  if len(kept) != len(lines) or clean != text:
+    write_text_atomic(path, "".join(kept))
+  return done
 
 
 class _Appender:
-  """Appends complete CSV lines to the results file, one ``os.write`` per row."""
+  """Appends complete CSV lines to the results file: one ``os.write`` per row, then ``fsync``.
 
-  def __init__(self, path: pathlib.Path, header: list[str]):
-    self.path, self.header = path, header
-    if not path.exists() or path.stat().st_size == 0:
-      write_text_atomic(path, self._line(header))
-    else:
-      with path.open() as f:
-        existing = next(csv.reader(f))
-      if existing != header:
-        raise InputError(f"{path}: an existing results file has other columns; choose another --out")
+  Holds an exclusive ``flock`` on the file, so two sweeps cannot write one
+  folder at once.
+  """
+
+  def __init__(self, path: pathlib.Path, columns: list[str]):
+    self.columns = columns
     self.fd = os.open(path, os.O_WRONLY | os.O_APPEND)
-
-  @staticmethod
-  def _line(values) -> str:
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow(values)
-    return buf.getvalue()
+    try:
+      import fcntl
+      fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except ImportError:  # pragma: no cover (not POSIX)
+      pass
+    except OSError:
+      os.close(self.fd)
+      raise InputError(f"--out: another sweep is writing {path}") from None
 
   def append(self, row: dict) -> None:
-    os.write(self.fd, self._line([_cell(row.get(k)) for k in self.header]).encode())
+    os.write(self.fd, _csv_line(_cell(row.get(k)) for k in self.columns).encode())
     os.fsync(self.fd)
 
   def close(self) -> None:
     os.close(self.fd)
 
 
-def _cell(v):
-  if isinstance(v, float):
-    return repr(v)
-  if isinstance(v, (list, tuple)):
-    return json.dumps(v)
-  return "" if v is None else v
+def _parse(column: str, text: str):
+  if column in ("run_id", "plan_key", "error") or text == "":
+    return text if column in ("run_id", "plan_key", "error") else None
+  if text in ("True", "False"):
+    return text == "True"
+  if text.startswith("["):
+    return json.loads(text)
+  try:
+    return float(text) if any(c in text for c in ".eEn") else int(text)
+  except ValueError:
+    return text
 
 
-def _header(sweep: Sweep) -> list[str]:
-  return ["run_id", *sweep.axes, "seed", "plan_key", *experiments.SWEEP_METRIC_KEYS]
+def read_results(out_dir: str | os.PathLike, typed: bool = True) -> list[dict]:
+  """Rows of ``OUT/results.csv`` in file order (values parsed when ``typed``; a torn last line is skipped)."""
+  text = (pathlib.Path(out_dir) / RESULTS_FILE).read_text(encoding="utf-8")
+  text = text[: text.rfind("\n") + 1]
+  rows = list(csv.DictReader(io.StringIO(text)))
+  if typed:
+    rows = [{k: _parse(k, v) for k, v in row.items()} for row in rows]
+  return rows
+
+
+def comparable_table(out_dir: str | os.PathLike) -> list[list[str]]:
+  """The results as text cells sorted by run id, without :data:`WALL_TIME_COLUMNS` (backend-independent)."""
+  rows = read_results(out_dir, typed=False)
+  return sorted([[v for k, v in row.items() if k not in WALL_TIME_COLUMNS] for row in rows])
+
+
+# --------------------------------------------------------------------------
+# Running.
+# --------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class SweepSummary:
+  """What :func:`run` did.
+
+  Attributes:
+    results: the results file.
+    runs: runs in the sweep.
+    skipped: runs already in the results file (not recomputed).
+    computed: runs computed now.
+    failed: runs of this call that ended with a NumericalError (``error`` column).
+    plans_made: plans made before the runs (shared by several runs).
+    compiles_by_worker: models compiled by :func:`mjtrunk.simulate.model_for`
+      during the runs, per worker process id.
+    wall_time_s: wall time of this call.
+    aggregate: :func:`aggregate`'s summary.
+  """
+
+  results: pathlib.Path
+  runs: int
+  skipped: int
+  computed: int
+  failed: int
+  plans_made: int
+  compiles_by_worker: dict[int, int]
+  wall_time_s: float
+  aggregate: dict
 
 
 def run(sweep: Sweep, out_dir: str | os.PathLike, backend: str = "process", workers: int | None = None,
-        address: str | None = None, progress: bool = True) -> pathlib.Path:
-  """Run (or resume) a sweep into ``out_dir``; returns the results file.
+        address: str | None = None, progress: bool = True) -> SweepSummary:
+  """Run (or resume) a sweep into ``out_dir``.
 
   Args:
     sweep: from :func:`load` or :func:`from_dict`.
-    out_dir: output folder (created).
-    backend: ``"serial"``, ``"process"`` (a process pool; the default, no
-      extra dependencies) or ``"ray"`` (``pip install mjtrunk[ray]``).
-    workers: worker processes (default: the CPU count).
-    address: Ray cluster address (default ``RAY_ADDRESS`` or a local instance).
+    out_dir: output folder (created); ``results.csv`` there is appended to.
+    backend: ``"serial"``, ``"process"`` (a process pool; no extra
+      dependencies) or ``"ray"`` (``pip install 'mjtrunk[ray]'``).
+    workers: worker processes (process: default the CPU count; Ray: the
+      local instance's CPUs when Ray is started here).
+    address: Ray cluster address (default ``RAY_ADDRESS``, else a local
+      instance; an already initialised Ray is used as it is).
+    progress: progress bars (with ETA) on stderr.
+
+  Raises:
+    InputError: bad backend, workers or address, or a results file of
+      another sweep in ``out_dir`` (before any run).
   """
   from tqdm.auto import tqdm
+  t0 = time.perf_counter()
   if backend not in BACKENDS:
     raise InputError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
-  if workers is not None and workers < 1:
-    raise InputError(f"workers: expected an integer >= 1, got {workers}")
+  if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+    raise InputError(f"workers: expected an integer >= 1, got {workers!r}")
+  if backend == "serial" and workers not in (None, 1):
+    raise InputError(f"workers: the serial backend runs one run at a time, got {workers}")
+  if address and backend != "ray":
+    raise InputError(f"address: only used by the ray backend, got --backend {backend}")
   runs = expand(sweep)
   out = pathlib.Path(out_dir)
+  if out.exists() and not out.is_dir():
+    raise InputError(f"--out: {out} exists and is not a folder")
   out.mkdir(parents=True, exist_ok=True)
   results = out / RESULTS_FILE
-  header = _header(sweep)
-  done = _read_done(results)
+  columns = header(sweep)
+  done = _prepare_results(results, columns)
   todo = [r for r in runs if r.run_id not in done]
-  appender = _Appender(results, header)
+  appender = _Appender(results, columns)
+  write_json_atomic(out / "sweep.json", {"sweep": sweep.to_dict(), "runs": len(runs), "columns": columns,
+                                         "provenance": _provenance(sweep)})
+  failed, plans_made, compiles = 0, 0, {}
   try:
     if todo:
-      plans, keys = _plans_for(todo, progress)
-      bar = tqdm(total=len(runs), initial=len(runs) - len(todo), desc=f"sweep {sweep.name} [{backend}]",
-                 unit="run", disable=not progress)
-      by_id = {r.run_id: r for r in todo}
+      keys = {r.run_id: experiments.plan_key(r.scenario) for r in todo}
+      users: dict[str, list[Run]] = {}
+      for r in todo:
+        users.setdefault(keys[r.run_id], []).append(r)
+      shared = {key: group[0] for key, group in users.items() if len(group) > 1}
+      engine = _backend(backend, workers, address)
+      ok = False
+      try:
+        plans, plan_errors = {}, {}
+        if shared:
+          with tqdm(total=len(shared), desc="plans", unit="plan", disable=not progress) as bar:
+            for key, plan, error in engine.map_unordered(_plan_task, [(r.scenario.to_dict(),)
+                                                                      for r in shared.values()]):
+              if error is None:
+                plans[key] = engine.put(plan)
+              else:
+                plan_errors[key] = error
+              bar.update(1)
+          plans_made = len(plans)
+        by_id = {r.run_id: r for r in todo}
+        with tqdm(total=len(runs), initial=len(runs) - len(todo), desc=f"sweep {sweep.name} [{backend}]",
+                  unit="run", disable=not progress) as bar:
+          def record(run_id, metrics, error):
+            r = by_id[run_id]
+            appender.append({"run_id": run_id, **r.params, "seed": r.seed, "plan_key": keys[run_id],
+                             **(metrics or {}), "error": error})
+            bar.update(1)
 
-      def record(run_id: str, metrics: dict) -> None:
-        r = by_id[run_id]
-        appender.append({"run_id": run_id, **r.params, "seed": r.seed, "plan_key": keys[run_id], **metrics})
-        bar.update(1)
-
-      if backend == "serial":
-        for r in todo:
-          record(r.run_id, _execute(r.scenario.to_dict(), plans[keys[r.run_id]]))
-      elif backend == "process":
-        _run_process(todo, plans, keys, workers, record)
-      else:
-        _run_ray(todo, plans, keys, workers, address, record)
-      bar.close()
+          for r in todo:  # runs whose shared plan failed are finished: their error is the plan's
+            if keys[r.run_id] in plan_errors:
+              record(r.run_id, None, plan_errors[keys[r.run_id]])
+              failed += 1
+          items = [(r.run_id, r.scenario.to_dict(), plans.get(keys[r.run_id])) for r in todo
+                   if keys[r.run_id] not in plan_errors]
+          for run_id, metrics, error, (pid, n_compiled) in engine.map_unordered(_run_task, items):
+            record(run_id, metrics, error)
+            failed += error is not None
+            compiles[pid] = compiles.get(pid, 0) + n_compiled
+        ok = True
+      finally:
+        engine.close(ok)
   finally:
     appender.close()
-  aggregate(sweep, out)
-  return results
+  summary = aggregate(sweep, out, runs)
+  return SweepSummary(results, len(runs), len(runs) - len(todo), len(todo), failed, plans_made, compiles,
+                      time.perf_counter() - t0, summary)
 
 
-def _chunks(todo: list[Run], keys: dict[str, str], n_chunks: int) -> list[tuple[str, list[tuple[str, dict]]]]:
-  """Runs grouped by plan, split into about ``n_chunks`` chunks (each with one plan)."""
-  groups: dict[str, list[Run]] = {}
-  for r in todo:
-    groups.setdefault(keys[r.run_id], []).append(r)
-  size = max(1, math.ceil(len(todo) / max(1, n_chunks)))
-  chunks = []
-  for key, group in groups.items():
-    for i in range(0, len(group), size):
-      chunks.append((key, [(r.run_id, r.scenario.to_dict()) for r in group[i:i + size]]))
-  return chunks
-
-
-def _run_process(todo, plans, keys, workers, record) -> None:
-  workers = workers or os.cpu_count() or 1
-  method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-  # Chunks of a few runs amortise sending the plan; 4 chunks per worker keep the load balanced.
-  chunks = _chunks(todo, keys, 4 * workers)
-  with concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(method)) as pool:
-    futures = [pool.submit(_execute_chunk, items, plans[key]) for key, items in chunks]
-    for future in concurrent.futures.as_completed(futures):
-      for run_id, metrics in future.result():
-        record(run_id, metrics)
-
-
-def _run_ray(todo, plans, keys, workers, address, record) -> None:
-  try:
-    import ray
-  except ImportError:
-    raise InputError("backend: 'ray' needs Ray; install it with pip install 'mjtrunk[ray]'") from None
-  started_here = not ray.is_initialized()
-  if started_here:
-    address = address or os.environ.get("RAY_ADDRESS")
-    kwargs = {"address": address} if address else {"num_cpus": workers or os.cpu_count(),
-                                                   "include_dashboard": False}
-    ray.init(log_to_driver=False, **kwargs)
-  try:
-    remote_chunk = ray.remote(_execute_chunk)
-    plan_refs = {key: ray.put(plan) for key, plan in plans.items()}
-    n_workers = workers or int(ray.cluster_resources().get("CPU", 1))
-    pending = [remote_chunk.remote(items, plan_refs[key]) for key, items in _chunks(todo, keys, 4 * n_workers)]
-    while pending:
-      ready, pending = ray.wait(pending, num_returns=1)
-      for run_id, metrics in ray.get(ready[0]):
-        record(run_id, metrics)
-  finally:
-    if started_here:
-      ray.shutdown()
+def _provenance(sweep: Sweep) -> dict:
+  p = experiments.provenance({sweep.base.name: sweep.base})
+  p.pop("parameters", None)  # the base is in sweep.json's "sweep"
+  p.pop("date", None)
+  return p
 
 
 # --------------------------------------------------------------------------
@@ -392,79 +663,148 @@ def _run_ray(todo, plans, keys, workers, address, record) -> None:
 # --------------------------------------------------------------------------
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-  """Wilson score interval of a binomial proportion (95% by default)."""
+  """Wilson score interval of a binomial proportion (95% for the default ``z``).
+
+  Wilson EB (1927) Probable inference, the law of succession, and statistical
+  inference. J Am Stat Assoc 22:209-212. Unlike the normal approximation it
+  stays inside [0, 1] and is not degenerate at 0 or n successes.
+  """
   if n == 0:
     return (float("nan"), float("nan"))
   p = successes / n
   denom = 1 + z * z / n
   centre = (p + z * z / (2 * n)) / denom
   half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-  return (max(0.0, centre - half), min(1.0, centre + half))
+  lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends (no rounding residue)
+  hi = 1.0 if successes == n else min(1.0, centre + half)
+  return (lo, hi)
 
 
-def read_results(out_dir: str | os.PathLike) -> list[dict]:
-  with (pathlib.Path(out_dir) / RESULTS_FILE).open() as f:
-    return list(csv.DictReader(f))
+def aggregate(sweep: Sweep, out_dir: str | os.PathLike, runs: list[Run] | None = None) -> dict:
+  """Exceedance probabilities with Wilson intervals, figures and ``report.md`` of a sweep's results.
 
-
-def aggregate(sweep: Sweep, out_dir: str | os.PathLike) -> dict:
-  """Exceedance probabilities with Wilson intervals, a heat map, and a report."""
+  Only rows of this sweep's runs count (a results file may hold rows of runs
+  since removed from the sweep file). Writes ``aggregate.json``,
+  ``report.md`` and ``figures/``; returns the ``aggregate.json`` content.
+  """
   out = pathlib.Path(out_dir)
-  rows = read_results(out)
-  n = len(rows)
-  summary: dict[str, Any] = {"name": sweep.name, "runs": n, "axes": sweep.axes, "exceedance": {}}
-  for limit in injury.LIMITS:
-    column = f"exceeds_{limit}"
-    k = sum(row.get(column) == "True" for row in rows)
+  ids = {r.run_id for r in (runs if runs is not None else expand(sweep))}
+  rows = [row for row in read_results(out) if row["run_id"] in ids]
+  ok = [row for row in rows if not row["error"]]
+  n = len(ok)
+  summary: dict[str, Any] = {"name": sweep.name, "runs": len(ids), "finished_runs": len(rows),
+                             "runs_with_metrics": n, "failed_runs": len(rows) - n,
+                             "diverged_runs": sum(bool(row["diverged"]) for row in ok),
+                             "axes": sweep.axes, "exceedance": {}}
+  for limit, (_, limit_n, source) in injury.LIMITS.items():
+    k = sum(bool(row[f"exceeds_{limit}"]) for row in ok)
     lo, hi = wilson_interval(k, n)
     summary["exceedance"][limit] = {"count": k, "probability": k / n if n else float("nan"),
-                                    "ci95": [lo, hi], "limit_n": injury.LIMITS[limit][1]}
-  diverged = sum(row.get("diverged") == "True" for row in rows)
-  summary["diverged_runs"] = diverged
+                                    "ci95": [lo, hi], "limit_n": limit_n, "source": source}
+  errors = [abs(row["final_angle_error_rad"]) for row in ok if row["final_angle_error_rad"] is not None]
+  if errors:
+    summary["abs_final_angle_error_rad"] = {"mean": float(np.mean(errors)), "max": float(np.max(errors))}
+  figures = []
+  if n:
+    figures = _figures(sweep, ok, out / "figures")
+  summary["figures"] = [str(p.relative_to(out)) for p in figures]
   write_json_atomic(out / "aggregate.json", summary)
-  figures = out / "figures"
-  grid_axes = list(sweep.grid)
-  if len(grid_axes) >= 2 and n:
-    figures.mkdir(exist_ok=True)
-    _heatmap(rows, grid_axes[0], grid_axes[1], "final_angle_error_rad", figures / "heatmap_final_angle_error.png")
-  lines = [f"# Sweep {sweep.name}", "", f"{n} runs over {', '.join(sweep.axes) or 'no axes'}; "
-           f"{diverged} diverged.", "", "| limit | runs above | probability | 95% CI (Wilson) |", "|---|---|---|---|"]
-  for limit, e in summary["exceedance"].items():
-    lines.append(f"| {limit.replace('_', ' ')} ({e['limit_n']:.0f} N) | {e['count']} | {e['probability']:.3f} | "
-                 f"[{e['ci95'][0]:.3f}, {e['ci95'][1]:.3f}] |")
-  lines += ["", "Files: `results.csv` (a row per run), `aggregate.json`, `figures/`."]
-  write_text_atomic(out / "report.md", "\n".join(lines) + "\n")
+  write_text_atomic(out / "report.md", _report(sweep, summary))
   return summary
 
 
-def _heatmap(rows: list[dict], x_axis: str, y_axis: str, metric: str, path: pathlib.Path) -> None:
+def _report(sweep: Sweep, summary: dict) -> str:
+  lines = [f"# Sweep {sweep.name}", ""]
+  if sweep.description:
+    lines += [sweep.description, ""]
+  lines += [f"{summary['finished_runs']} of {summary['runs']} runs finished over "
+            f"{', '.join(sweep.axes) or 'no axes'}; {summary['failed_runs']} failed (see the `error` column), "
+            f"{summary['diverged_runs']} diverged.", "",
+            f"Probability that the peak L5/S1 load of a run exceeds each limit, over the "
+            f"{summary['runs_with_metrics']} runs with metrics (95% Wilson score interval). The runs are the "
+            "sweep's design points, so this is a probability over the design, not over a population unless "
+            "the design samples one.", "",
+            "| limit | runs above | probability | 95% CI |", "|---|---|---|---|"]
+  for limit, e in summary["exceedance"].items():
+    p = "n/a" if not summary["runs_with_metrics"] else f"{e['probability']:.3f}"
+    ci = "n/a" if not summary["runs_with_metrics"] else f"[{e['ci95'][0]:.3f}, {e['ci95'][1]:.3f}]"
+    lines.append(f"| {limit.replace('_', ' ')} ({e['limit_n']:.0f} N; {e['source']}) | {e['count']} | {p} | {ci} |")
+  if "abs_final_angle_error_rad" in summary:
+    a = summary["abs_final_angle_error_rad"]
+    lines += ["", f"|final flexion error|: mean {math.degrees(a['mean']):.3f} deg, "
+                  f"max {math.degrees(a['max']):.3f} deg."]
+  for fig in summary["figures"]:
+    lines += ["", f"![{fig}]({fig})"]
+  lines += ["", "Files: `results.csv` (a row per run; `realtime_factor` is wall-time dependent), "
+                "`aggregate.json`, `sweep.json` (the sweep and provenance), `figures/`.", ""]
+  return "\n".join(lines)
+
+
+def _figure_axes(axes: list[str]) -> tuple[str, str] | None:
+  if "reflex.gain" in axes and "reflex.delay_ms" in axes:
+    return "reflex.gain", "reflex.delay_ms"
+  return (axes[0], axes[1]) if len(axes) >= 2 else None
+
+
+def _figures(sweep: Sweep, rows: list[dict], folder: pathlib.Path) -> list[pathlib.Path]:
   import matplotlib
   matplotlib.use("Agg")
-  import matplotlib.pyplot as plt
-  xs = sorted({float(r[x_axis]) for r in rows})
-  ys = sorted({float(r[y_axis]) for r in rows})
-  grid = np.full((len(ys), len(xs)), np.nan)
-  counts = np.zeros_like(grid)
-  for r in rows:
-    i, j = ys.index(float(r[y_axis])), xs.index(float(r[x_axis]))
-    value = float(r[metric]) if r[metric] not in ("", "None") else np.nan
-    grid[i, j] = value if counts[i, j] == 0 else grid[i, j] + value
-    counts[i, j] += 1
-  grid = grid / np.maximum(counts, 1)
-  fig, ax = plt.subplots(figsize=(6, 4.5), dpi=120)
-  im = ax.imshow(grid, origin="lower", aspect="auto", cmap="coolwarm")
-  ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
-  ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
-  ax.set_xlabel(x_axis)
-  ax.set_ylabel(y_axis)
-  for i in range(len(ys)):
-    for j in range(len(xs)):
-      if np.isfinite(grid[i, j]):
-        ax.text(j, i, f"{grid[i, j]:.3f}", ha="center", va="center", fontsize=8)
-  fig.colorbar(im, ax=ax, label=metric)
-  ax.set_title(f"{metric} over {x_axis} x {y_axis}")
-  fig.tight_layout()
-  tmp = path.with_name(f".{path.name}.tmp.png")
-  fig.savefig(tmp)
-  plt.close(fig)
+  from matplotlib.figure import Figure
+  paths = []
+  metric = "final_angle_error_rad"
+  grid_axes = [a for a in sweep.grid if all(_is_number(r[a]) for r in rows)]
+  random_axes = list(sweep.ranges)
+  pair = _figure_axes(grid_axes) if not sweep.ranges else None
+  if pair:
+    x_axis, y_axis = pair
+    xs = sorted({r[x_axis] for r in rows})
+    ys = sorted({r[y_axis] for r in rows})
+    sums, counts = np.zeros((len(ys), len(xs))), np.zeros((len(ys), len(xs)))
+    for r in rows:
+      if r[metric] is not None:
+        i, j = ys.index(r[y_axis]), xs.index(r[x_axis])
+        sums[i, j] += abs(math.degrees(r[metric]))
+        counts[i, j] += 1
+    grid = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+    fig = Figure(figsize=(6.4, 4.8))
+    ax = fig.subplots()
+    im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+    ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
+    ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+    ax.set_xlabel(x_axis)
+    ax.set_ylabel(y_axis)
+    finite = grid[np.isfinite(grid)]
+    mid = (finite.min() + finite.max()) / 2 if finite.size else 0
+    for i in range(len(ys)):
+      for j in range(len(xs)):
+        if np.isfinite(grid[i, j]):
+          ax.text(j, i, f"{grid[i, j]:.3f}", ha="center", va="center", fontsize=8,
+                  color="black" if grid[i, j] > mid else "white")
+    fig.colorbar(im, ax=ax, label="|final flexion error| (deg)")
+    extra = f" (mean over {int(counts.max())} runs per cell)" if counts.max() > 1 else ""
+    ax.set_title(f"|final flexion error| over {x_axis} x {y_axis}{extra}", fontsize=9)
+    fig.tight_layout()
+    paths.append(_save(fig, folder / "heatmap_final_angle_error.png"))
+  elif len(random_axes) + len(grid_axes) >= 2:
+    x_axis, y_axis = _figure_axes(random_axes + grid_axes)
+    pts = [(r[x_axis], r[y_axis], abs(math.degrees(r[metric]))) for r in rows if r[metric] is not None]
+    if pts:
+      x, y, c = map(np.array, zip(*pts))
+      fig = Figure(figsize=(6.4, 4.8))
+      ax = fig.subplots()
+      sc = ax.scatter(x, y, c=c, cmap="viridis", s=28, edgecolors="k", linewidths=0.3)
+      ax.set_xlabel(x_axis)
+      ax.set_ylabel(y_axis)
+      fig.colorbar(sc, ax=ax, label="|final flexion error| (deg)")
+      ax.set_title(f"|final flexion error| per run over {x_axis} x {y_axis}", fontsize=9)
+      fig.tight_layout()
+      paths.append(_save(fig, folder / "scatter_final_angle_error.png"))
+  return paths
+
+
+def _save(fig, path: pathlib.Path) -> pathlib.Path:
+  path.parent.mkdir(parents=True, exist_ok=True)
+  tmp = path.with_name(f".{path.stem}.tmp.png")
+  fig.savefig(tmp, dpi=120)
   os.replace(tmp, path)
+  return path
