@@ -64,6 +64,7 @@ nominal; only ``c R`` (activation) is physical.
 from __future__ import annotations
 
 import dataclasses
+from typing import Sequence
 
 import mujoco
 import numpy as np
@@ -178,21 +179,26 @@ def muscle_sensor_names(spec_or_model, muscle_names) -> tuple[list[str], list[st
           [f"{n}{VELOCITY_SENSOR_SUFFIX}" for n in muscle_names])
 
 
-def add_sensor_delay(spec: mujoco.MjSpec, delay_s: float, timestep_s: float) -> int:
-  """Give the muscle length/velocity sensors a native delay (edits ``spec``).
+def add_sensor_delay(spec: mujoco.MjSpec, delay_s: float, timestep_s: float,
+                     extra_sensors: Sequence[str] = ()) -> int:
+  """Give the muscle length/velocity sensors (and ``extra_sensors``) a native delay (edits ``spec``).
 
   Sets ``nsample = n``, zero-order hold and ``delay = (n - 1/2) dt`` on every
-  ``<muscle>_length`` and ``<muscle>_velocity`` sensor (see the module
-  docstring for why the half step), and the spec's timestep to ``dt``.
+  ``<muscle>_length`` and ``<muscle>_velocity`` sensor and on each named extra
+  sensor (see the module docstring for why the half step), and the spec's
+  timestep to ``dt``.
 
   Returns:
     ``n``, the delay in physics steps.
+
+  Raises:
+    InputError: a delay that is not a whole number of steps, or a missing sensor.
   """
   n = delay_steps(delay_s, timestep_s)
   spec.option.timestep = timestep_s
   names = [a.name for a in spec.actuators]
   lengths, velocities = muscle_sensor_names(spec, names)
-  wanted = set(lengths) | set(velocities)
+  wanted = set(lengths) | set(velocities) | set(extra_sensors)
   found = set()
   for sensor in spec.sensors:
     if sensor.name in wanted:
@@ -202,7 +208,7 @@ def add_sensor_delay(spec: mujoco.MjSpec, delay_s: float, timestep_s: float) -> 
       sensor.delay = (n - 0.5) * timestep_s if n > 0 else 0.0
   missing = wanted - found
   if missing:
-    raise InputError(f"model: missing muscle sensors {', '.join(sorted(missing))}")
+    raise InputError(f"model: missing sensors {', '.join(sorted(missing))}")
   return n
 
 

@@ -123,6 +123,7 @@ from dm_control.utils import rewards
 
 from mjtrunk import inverse
 from mjtrunk import model as trunk_model
+from mjtrunk import spindle
 from mjtrunk import trajectory
 from mjtrunk.errors import InputError
 
@@ -139,21 +140,6 @@ _PROPRIOCEPTIVE_SENSORS = ("l5s1_quat", "l5s1_angvel")  # plus <muscle>_length /
 # --------------------------------------------------------------------------
 # Model.
 # --------------------------------------------------------------------------
-
-def _delay_steps(delay_s, timestep_s: float) -> int:
-  """The proprioceptive delay as a whole number of physics steps (InputError otherwise)."""
-  try:
-    delay_s = float(delay_s)
-  except (TypeError, ValueError):
-    raise InputError(f"proprioceptive_delay_s: expected a number of seconds >= 0, got {delay_s!r}") from None
-  if not np.isfinite(delay_s) or delay_s < 0:
-    raise InputError(f"proprioceptive_delay_s: expected a number of seconds >= 0, got {delay_s!r}")
-  n = round(delay_s / timestep_s)
-  if abs(n * timestep_s - delay_s) > 1e-6 * timestep_s:
-    raise InputError(f"proprioceptive_delay_s: expected a whole number of physics steps of {timestep_s} s, "
-                     f"got {delay_s!r}")
-  return int(n)
-
 
 def make_spec(proprioceptive_delay_s: float = 0.0, activation_dynamics: bool = False) -> mujoco.MjSpec:
   """The scene (trunk, floor, light, cameras) with the task's sensor delays.
@@ -175,14 +161,15 @@ def make_spec(proprioceptive_delay_s: float = 0.0, activation_dynamics: bool = F
     earlier.
   """
   spec = trunk_model.load_spec(scene=True, activation_dynamics=bool(activation_dynamics))
-  dt = spec.option.timestep
-  n = _delay_steps(proprioceptive_delay_s, dt)
-  if n > 0:
-    for sensor in spec.sensors:
-      if sensor.name in _PROPRIOCEPTIVE_SENSORS or sensor.name.endswith(("_length", "_velocity")):
-        sensor.nsample = n
-        sensor.interp = 0  # zero-order hold
-        sensor.delay = (n - 0.5) * dt
+  try:
+    delay_s = float(proprioceptive_delay_s)
+  except (TypeError, ValueError):
+    raise InputError(f"proprioceptive_delay_s: expected a number of seconds >= 0, "
+                     f"got {proprioceptive_delay_s!r}") from None
+  try:
+    spindle.add_sensor_delay(spec, delay_s, spec.option.timestep, extra_sensors=_PROPRIOCEPTIVE_SENSORS)
+  except InputError as e:
+    raise InputError(f"proprioceptive_delay_s: {str(e).split(': ', 1)[1]}") from None
   return spec
 
 
