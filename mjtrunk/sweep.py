@@ -13,9 +13,10 @@ A sweep file (TOML) names a base scenario and axes over any scenario field
 
     [random]                        # ranges with a seeded Latin hypercube design
     samples = 32
-    [random.ranges]
+    [random.ranges]                 # [low, high], or [low, high, step] for values on a step
     "body.mass_kg" = [25, 50]
     "perturbation[0].moment_nm[1]" = [10, 60]
+    "reflex.delay_ms" = [0, 50, 1]  # the delay must be a whole number of 1 ms steps
 
 With both ``grid`` and ``random``, every grid point is crossed with every
 random sample. Every run is validated before any is started, so a bad axis
@@ -32,9 +33,10 @@ complete line per ``write`` (``O_APPEND``, then ``fsync``); re-running the
 same command skips runs whose ``run_id`` is already there, so a killed sweep
 loses at most the runs in flight. ``OUT/aggregate.json`` and
 ``OUT/report.md`` give the probability of exceeding each injury limit with a
-Wilson 95% interval, and ``OUT/figures`` a heat map of the final angle error
-over gain x delay (or the first two grid axes), or a scatter plot over the
-first two random axes.
+Wilson 95% interval, and ``OUT/figures`` heat maps of the final and the
+largest flexion error over gain x delay (or the first two grid axes), or
+scatter plots over the first two random axes (gain and delay if they are
+axes).
 
 Plans (trajectory + feed-forward activations) are computed once per distinct
 planning input (:func:`mjtrunk.experiments.plan_key`): a plan shared by
@@ -65,6 +67,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import hashlib
+import inspect
 import io
 import itertools
 import json
@@ -79,7 +82,7 @@ from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
-from mjtrunk import experiments, scenario as scenario_mod
+from mjtrunk import experiments, scenario as scenario_mod, simulate, spindle
 from mjtrunk._io import write_json_atomic, write_text_atomic
 from mjtrunk.errors import InputError, NumericalError
 from mjtrunk.report import injury
@@ -117,7 +120,7 @@ class Sweep:
   name: str
   base: scenario_mod.Scenario
   grid: dict[str, list]
-  ranges: dict[str, tuple[float, float]]
+  ranges: dict[str, tuple[float, ...]]
   samples: int
   seed: int
   description: str = ""
@@ -129,8 +132,8 @@ class Sweep:
   def to_dict(self) -> dict:
     return {"name": self.name, "description": self.description, "seed": self.seed,
             "base": {k: v for k, v in self.base.to_dict().items() if k != "vary"},
-            "grid": self.grid, "random": {"samples": self.samples, "ranges": {k: list(v) for k, v in
-                                                                              self.ranges.items()}}}
+            "grid": self.grid,
+            "random": {"samples": self.samples, "ranges": {k: list(v) for k, v in self.ranges.items()}}}
 
 
 def run_id_of(s: scenario_mod.Scenario) -> str:
@@ -210,15 +213,16 @@ def from_dict(table: dict, base_dir: str | os.PathLike = ".") -> Sweep:
     _check_axis("random.ranges", path, number_only=True)
     if path in grid:
       raise InputError(f"random.ranges.{path}: already a grid axis")
-    if not isinstance(bounds, list) or len(bounds) != 2 or not all(map(_is_number, bounds)) \
-        or not bounds[0] < bounds[1]:
-      raise InputError(f"random.ranges.{path}: expected [low, high] with low < high, got {bounds!r}")
-    for bound in bounds:  # the ends must be valid values of the field
+    if not isinstance(bounds, list) or len(bounds) not in (2, 3) or not all(map(_is_number, bounds)) \
+        or not bounds[0] < bounds[1] or (len(bounds) == 3 and not 0 < bounds[2] <= bounds[1] - bounds[0]):
+      raise InputError(f"random.ranges.{path}: expected [low, high] with low < high, or [low, high, step] "
+                       f"with 0 < step <= high - low, got {bounds!r}")
+    for bound in bounds[:2]:  # the ends must be valid values of the field
       try:
         base_scenario.replace({path: float(bound)})
       except InputError as e:
         raise InputError(f"random.ranges.{path}: {bound!r} is not a valid value ({e})") from None
-    ranges[path] = (float(bounds[0]), float(bounds[1]))
+    ranges[path] = tuple(float(b) for b in bounds)
   samples = random.get("samples")
   if ranges:
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
@@ -240,10 +244,13 @@ def load(path: str | os.PathLike) -> Sweep:
   return from_dict(table, path.parent)
 
 
-def latin_hypercube(n: int, ranges: dict[str, tuple[float, float]], seed: int) -> list[dict[str, float]]:
+def latin_hypercube(n: int, ranges: dict[str, tuple[float, ...]], seed: int) -> list[dict[str, float]]:
   """A seeded Latin hypercube of ``n`` points over ``ranges`` (scipy.stats.qmc).
 
-  Values are rounded to :data:`LHS_SIGNIFICANT_DIGITS` significant digits.
+  ``ranges`` maps a key path to ``(low, high)`` or ``(low, high, step)``.
+  Values are rounded to :data:`LHS_SIGNIFICANT_DIGITS` significant digits,
+  or, with a step, to the nearest ``low + k * step`` within the range (a
+  coarse step may put two points in one value: the strata are then merged).
   The design depends on ``seed`` and SciPy's generator (stable within a SciPy
   version).
   """
@@ -253,12 +260,34 @@ def latin_hypercube(n: int, ranges: dict[str, tuple[float, float]], seed: int) -
   except TypeError:  # SciPy < 1.15 names the generator ``seed``
     sampler = qmc.LatinHypercube(d=len(ranges), seed=np.random.default_rng(seed))
   unit = sampler.random(n)
-  lows = np.array([lo for lo, _ in ranges.values()])
-  highs = np.array([hi for _, hi in ranges.values()])
-  points = qmc.scale(unit, lows, highs)
-  digits = LHS_SIGNIFICANT_DIGITS
-  rounded = [[float(f"{v:.{digits}g}") for v in row] for row in points]
-  return [dict(zip(ranges, map(lambda v, lo, hi: min(max(v, lo), hi), row, lows, highs))) for row in rounded]
+  points = []
+  for row in unit:
+    point = {}
+    for u, (path, r) in zip(row, ranges.items()):
+      lo, hi = r[0], r[1]
+      v = lo + float(u) * (hi - lo)
+      if len(r) == 3:
+        k = min(round((v - lo) / r[2]), math.floor((hi - lo) / r[2] + 1e-9))
+        v = float(f"{lo + k * r[2]:.12g}")
+      else:
+        v = min(max(float(f"{v:.{LHS_SIGNIFICANT_DIGITS}g}"), lo), hi)
+      point[path] = v
+    points.append(point)
+  return points
+
+
+_SIM_TIMESTEP_S = inspect.signature(simulate.simulate).parameters["timestep_s"].default
+
+
+def _check_runnable(s: scenario_mod.Scenario) -> None:
+  """Checks the simulation makes that scenario validation does not (so they fail before any run)."""
+  if s["simulation.enabled"]:
+    try:
+      spindle.delay_steps(s["reflex.delay_ms"] * 1e-3, _SIM_TIMESTEP_S)
+    except InputError:
+      raise InputError(f"reflex.delay_ms: expected a whole number of simulation steps "
+                       f"({_SIM_TIMESTEP_S * 1e3:g} ms), got {s['reflex.delay_ms']!r}; "
+                       "for a random range use [low, high, step]") from None
 
 
 def expand(sweep: Sweep) -> list[Run]:
@@ -274,6 +303,7 @@ def expand(sweep: Sweep) -> list[Run]:
       overrides = {**g, **r}
       try:
         s = sweep.base.replace(overrides)
+        _check_runnable(s)
       except InputError as e:
         point = ", ".join(f"{k} = {v!r}" for k, v in overrides.items())
         raise InputError(f"run ({point}): {e}") from None
@@ -746,59 +776,58 @@ def _figure_axes(axes: list[str]) -> tuple[str, str] | None:
   return (axes[0], axes[1]) if len(axes) >= 2 else None
 
 
+_FIGURE_METRICS = {"final_angle_error_rad": "|final flexion error| (deg)",
+                   "max_abs_angle_error_rad": "max |flexion error| (deg)"}
+
+
 def _figures(sweep: Sweep, rows: list[dict], folder: pathlib.Path) -> list[pathlib.Path]:
+  """Heat maps over two grid axes (gain x delay when both are axes), else scatter plots over two axes."""
   import matplotlib
   matplotlib.use("Agg")
   from matplotlib.figure import Figure
   paths = []
-  metric = "final_angle_error_rad"
   grid_axes = [a for a in sweep.grid if all(_is_number(r[a]) for r in rows)]
-  random_axes = list(sweep.ranges)
-  pair = _figure_axes(grid_axes) if not sweep.ranges else None
-  if pair:
-    x_axis, y_axis = pair
-    xs = sorted({r[x_axis] for r in rows})
-    ys = sorted({r[y_axis] for r in rows})
-    sums, counts = np.zeros((len(ys), len(xs))), np.zeros((len(ys), len(xs)))
-    for r in rows:
-      if r[metric] is not None:
-        i, j = ys.index(r[y_axis]), xs.index(r[x_axis])
-        sums[i, j] += abs(math.degrees(r[metric]))
-        counts[i, j] += 1
-    grid = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+  pair = _figure_axes(grid_axes) if not sweep.ranges else _figure_axes(list(sweep.ranges) + grid_axes)
+  if pair is None:
+    return paths
+  x_axis, y_axis = pair
+  for metric, label in _FIGURE_METRICS.items():
+    pts = [(r[x_axis], r[y_axis], abs(math.degrees(r[metric]))) for r in rows if r[metric] is not None]
+    if not pts:
+      continue
     fig = Figure(figsize=(6.4, 4.8))
     ax = fig.subplots()
-    im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
-    ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
-    ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+    stem = metric.replace("_rad", "").replace("max_abs", "max")
+    if not sweep.ranges:
+      xs, ys = sorted({p[0] for p in pts}), sorted({p[1] for p in pts})
+      sums, counts = np.zeros((len(ys), len(xs))), np.zeros((len(ys), len(xs)))
+      for x, y, v in pts:
+        sums[ys.index(y), xs.index(x)] += v
+        counts[ys.index(y), xs.index(x)] += 1
+      grid = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+      im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+      ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
+      ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+      finite = grid[np.isfinite(grid)]
+      mid = (finite.min() + finite.max()) / 2
+      if grid.size <= 400:
+        for i in range(len(ys)):
+          for j in range(len(xs)):
+            if np.isfinite(grid[i, j]):
+              ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=7,
+                      color="black" if grid[i, j] > mid else "white")
+      extra = f" (mean of {int(counts.max())} runs per cell)" if counts.max() > 1 else ""
+      name = f"heatmap_{stem}.png"
+    else:
+      x, y, c = map(np.array, zip(*pts))
+      im = ax.scatter(x, y, c=c, cmap="viridis", s=28, edgecolors="k", linewidths=0.3)
+      extra, name = " per run", f"scatter_{stem}.png"
     ax.set_xlabel(x_axis)
     ax.set_ylabel(y_axis)
-    finite = grid[np.isfinite(grid)]
-    mid = (finite.min() + finite.max()) / 2 if finite.size else 0
-    for i in range(len(ys)):
-      for j in range(len(xs)):
-        if np.isfinite(grid[i, j]):
-          ax.text(j, i, f"{grid[i, j]:.3f}", ha="center", va="center", fontsize=8,
-                  color="black" if grid[i, j] > mid else "white")
-    fig.colorbar(im, ax=ax, label="|final flexion error| (deg)")
-    extra = f" (mean over {int(counts.max())} runs per cell)" if counts.max() > 1 else ""
-    ax.set_title(f"|final flexion error| over {x_axis} x {y_axis}{extra}", fontsize=9)
+    fig.colorbar(im, ax=ax, label=label)
+    ax.set_title(f"{label} over {x_axis} x {y_axis}{extra}", fontsize=9)
     fig.tight_layout()
-    paths.append(_save(fig, folder / "heatmap_final_angle_error.png"))
-  elif len(random_axes) + len(grid_axes) >= 2:
-    x_axis, y_axis = _figure_axes(random_axes + grid_axes)
-    pts = [(r[x_axis], r[y_axis], abs(math.degrees(r[metric]))) for r in rows if r[metric] is not None]
-    if pts:
-      x, y, c = map(np.array, zip(*pts))
-      fig = Figure(figsize=(6.4, 4.8))
-      ax = fig.subplots()
-      sc = ax.scatter(x, y, c=c, cmap="viridis", s=28, edgecolors="k", linewidths=0.3)
-      ax.set_xlabel(x_axis)
-      ax.set_ylabel(y_axis)
-      fig.colorbar(sc, ax=ax, label="|final flexion error| (deg)")
-      ax.set_title(f"|final flexion error| per run over {x_axis} x {y_axis}", fontsize=9)
-      fig.tight_layout()
-      paths.append(_save(fig, folder / "scatter_final_angle_error.png"))
+    paths.append(_save(fig, folder / name))
   return paths
 
 

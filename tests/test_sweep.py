@@ -89,8 +89,11 @@ def test_latin_hypercube_is_stratified_seeded_and_crossed_with_the_grid():
   for path, (lo, hi) in ranges.items():
     bins = sorted(int((p[path] - lo) / (hi - lo) * n) for p in pts)
     assert bins == list(range(n)), path  # one point in each of the n strata of every axis
+  stepped = sweep.latin_hypercube(n, {"reflex.delay_ms": (0.0, 50.0, 5.0)}, seed=7)
+  values = [p["reflex.delay_ms"] for p in stepped]
+  assert all(v in np.arange(0.0, 50.1, 5.0) for v in values) and len(set(values)) >= 9
   s = sweep.from_dict({"base": BASE, "grid": {"reflex.gain": [100, 200]}, "seed": 7,
-                       "random": {"samples": 5, "ranges": {"reflex.delay_ms": [0, 50]}}})
+                       "random": {"samples": 5, "ranges": {"reflex.delay_ms": [0, 50, 1]}}})
   runs = sweep.expand(s)
   assert len(runs) == 10 and s.axes == ["reflex.gain", "reflex.delay_ms"]
   assert sweep.header(s)[:4] == ["run_id", "reflex.gain", "reflex.delay_ms", "seed"]
@@ -111,6 +114,10 @@ def test_latin_hypercube_is_stratified_seeded_and_crossed_with_the_grid():
     ({"random": {"samples": 4, "design": "sobol", "ranges": {"reflex.gain": [0, 100]}}}, "random.design"),
     ({"grid": {"reflex.gain": [1]}, "random": {"samples": 2, "ranges": {"reflex.gain": [0, 100]}}},
      "already a grid axis"),
+    ({"random": {"samples": 4, "ranges": {"reflex.delay_ms": [0, 50, 0]}}}, "with 0 < step <= high - low"),
+    ({"grid": {"reflex.delay_ms": [15, 12.5]}},
+     "run (reflex.delay_ms = 12.5): reflex.delay_ms: expected a whole number of simulation steps (1 ms)"),
+    ({"random": {"samples": 4, "ranges": {"reflex.delay_ms": [0, 50]}}}, "for a random range use [low, high, step]"),
     ({"axes": {}}, "axes: unknown key"),
     ({"base": {**BASE, "vary": {"reflex.gain": [1, 2]}}}, "base.vary: a sweep's base scenario must not have"),
     ({"base": {**BASE, "reflex": {"gian": 1}}}, "reflex.gian: unknown key"),
