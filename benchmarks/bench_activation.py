@@ -121,9 +121,8 @@ def main() -> None:
            f"Ratio: SLSQP median / method median on the same (every 4th) frames. "
            f"SLSQP max |a - a_QP| on feasible frames: {agree[False][0]:.2g} without, {agree[True][0]:.2g} with "
            f"stability; SLSQP success {agree[False][1]}/{agree[False][2]} and {agree[True][1]}/{agree[True][2]}. "
-           f"Stability runs: q = 4, first-order stiffness, eps = {eps} N m/rad; infeasible frames are the "
-           f"stability-unreachable frames near 60 deg (they add an SDP solve). "
-           f"'total' adds MuJoCo kinematics, gain/bias (mju_muscleGain/Bias per muscle) and the Hessian terms.")
+           f"Stability runs: q = 4, first-order stiffness (Cardan coordinates), eps = {eps} N m/rad. "
+           f"'total' adds MuJoCo kinematics, gain/bias (two mj_fwdActuation calls) and the Hessian terms.")
   report("activation", "Static optimization per frame (trunk18, 3 costs, 60 deg in 1 s)",
          ["method", "median solve us", "p90 solve us", "median total us", "mean cuts", "ratio SLSQP/method"],
          [[r[0], r[1], r[2], r[3], r[4], r[5]] for r in table], notes=notes)

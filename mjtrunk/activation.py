@@ -204,7 +204,7 @@ def frame_problem(model: TrunkModel, qpos, qvel, torque, q: float = stability.DE
                   stiffness_model: str = "first_order", loads: Sequence[stability.Load] = ()) -> FrameProblem:
   """Build one frame's QP data (sets the model's state)."""
   d = model.set_state(qpos, qvel)
-  gain, bias = model.force_gain_bias(d.actuator_length.copy(), d.actuator_velocity.copy())
+  gain, bias = model.state_gain_bias()
   terms = stability.hessian_terms(model, gain, bias, q, stiffness_model, loads)
   moment = terms.moment
   a_eq = np.ascontiguousarray(moment.T * gain)

@@ -393,6 +393,28 @@ class TrunkModel:
       bias[i] = mujoco.mju_muscleBias(lengths[i], lr, acc0, m.actuator_biasprm[i, :9])
     return gain, bias
 
+  def state_gain_bias(self) -> tuple[np.ndarray, np.ndarray]:
+    """Hill ``gain`` and ``bias`` at the current state (after :meth:`set_state`), N, each (n_muscles,).
+
+    The same numbers as :meth:`force_gain_bias` at the state's lengths and
+    velocities, obtained from MuJoCo's actuation stage in two calls of
+    ``mj_fwdActuation`` (activation 0, then 1) instead of 36 Python calls.
+    ``ctrl``, ``act`` and the actuator outputs are restored afterwards.
+    """
+    m, d = self.model, self.data
+    saved = d.ctrl.copy(), d.act.copy()
+    d.ctrl[:] = 0.0
+    d.act[:] = 0.0
+    mujoco.mj_fwdActuation(m, d)
+    bias = d.actuator_force.copy()
+    d.ctrl[:] = 1.0
+    d.act[:] = 1.0
+    mujoco.mj_fwdActuation(m, d)
+    gain = d.actuator_force - bias
+    d.ctrl[:], d.act[:] = saved
+    mujoco.mj_fwdActuation(m, d)
+    return gain, bias
+
   def max_isometric_moment(self, axis, posture) -> float:
     """Largest moment about ``axis`` the muscles can produce at rest, N m.
 

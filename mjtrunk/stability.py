@@ -67,6 +67,7 @@ Decisions:
 from __future__ import annotations
 
 import dataclasses
+import math
 import weakref
 from typing import Sequence
 
@@ -74,7 +75,7 @@ import mujoco
 import numpy as np
 
 from mjtrunk.errors import InputError
-from mjtrunk.model import GRAVITY_M_S2, TrunkModel, cardan_to_ball, quat_to_cardan
+from mjtrunk.model import GRAVITY_M_S2, TrunkModel, cardan_to_ball
 
 DEFAULT_Q = 4.0
 """Bergmark's dimensionless stiffness coefficient, the paper's value for its constrained runs."""
@@ -127,38 +128,33 @@ def _check_loads(loads) -> tuple[Load, ...]:
   return tuple(out)
 
 
-_GEN = np.array([[[0, 0, 0], [0, 0, -1], [0, 1, 0]],     # [e_x]x
-                 [[0, 0, 1], [0, 0, 0], [-1, 0, 0]],     # [e_y]x
-                 [[0, -1, 0], [1, 0, 0], [0, 0, 0]]], dtype=float)  # [e_z]x
-
-
-def _elementary(axis: int, angle: float) -> np.ndarray:
-  c, s = np.cos(angle), np.sin(angle)
-  g = _GEN[axis]
-  return np.eye(3) + s * g + (1 - c) * (g @ g)
-
-
 def posture_coordinates(rotation) -> np.ndarray:
-  """``Theta = (lateral, flexion, twist)`` Cardan angles (rad) of a trunk orientation ``(3, 3)``."""
-  quat = np.zeros(4)
-  mujoco.mju_mat2Quat(quat, np.asarray(rotation, dtype=float).reshape(9))
-  flex, lat, twist = quat_to_cardan(quat)
-  return np.array([lat, flex, twist])
+  """``Theta = (lateral, flexion, twist)`` Cardan angles (rad) of a trunk orientation ``(3, 3)``.
+
+  For ``R = R_y(flex) R_x(lat) R_z(twist)``: ``R[1,2] = -sin(lat)``,
+  ``R[0,2] / R[2,2] = tan(flex)``, ``R[1,0] / R[1,1] = tan(twist)``.
+  """
+  r = np.asarray(rotation, dtype=float).reshape(3, 3)
+  lat = math.asin(max(-1.0, min(1.0, -r[1, 2])))
+  return np.array([lat, math.atan2(r[0, 2], r[2, 2]), math.atan2(r[1, 0], r[1, 1])])
 
 
 def coordinate_jacobian(theta) -> np.ndarray:
-  """``J = d(omega_trunk)/d(Theta)`` at ``Theta = (lat, flex, twist)``, (3, 3); identity when sagittal."""
-  lat, flex, twist = (float(v) for v in theta)
-  rz_t, rx_t = _elementary(2, twist).T, _elementary(0, lat).T
-  return np.column_stack([rz_t @ np.array([1.0, 0, 0]), rz_t @ rx_t @ np.array([0, 1.0, 0]),
-                          np.array([0, 0, 1.0])])
+  """``J = d(omega_trunk)/d(Theta)`` at ``Theta = (lat, flex, twist)``, (3, 3); identity when sagittal.
+
+  Columns: ``R_z(twist)^T e_x``, ``R_z(twist)^T R_x(lat)^T e_y``, ``e_z``.
+  """
+  lat, _, twist = (float(v) for v in theta)
+  c, s, cl, sl = math.cos(twist), math.sin(twist), math.cos(lat), math.sin(lat)
+  return np.array([[c, s * cl, 0.0], [-s, c * cl, 0.0], [0.0, -sl, 1.0]])
 
 
 def gravity_hessian(rotation, com_m, mass_kg: float, gravity_m_s2: float = GRAVITY_M_S2) -> np.ndarray:
   """Hessian ``d2P_g/dTheta2`` of a point mass on the trunk, N m/rad, (3, 3).
 
-  ``P_g = m g e_z^T R_y(flex) R_x(lat) R_z(twist) c``, differentiated twice
-  in ``Theta = (lat, flex, twist)`` (exact, with ``dR_k/dangle = R_k [e_k]x``).
+  ``P_g / (m g) = e_z^T R_y(a) R_x(b) R_z(c) p = -sin(a) v0 + cos(a) (sin(b) v1 + cos(b) v2)``
+  with ``v = R_z(c) p``, differentiated twice in ``Theta = (lat b, flex a, twist c)``
+  (closed form; checked against finite differences in the tests).
 
   Args:
     rotation: ``(3, 3)`` trunk orientation (trunk -> world).
@@ -166,24 +162,17 @@ def gravity_hessian(rotation, com_m, mass_kg: float, gravity_m_s2: float = GRAVI
     mass_kg: its mass, kg.
     gravity_m_s2: magnitude of gravity (acting along -z).
   """
-  lat, flex, twist = posture_coordinates(rotation)
-  c = np.asarray(com_m, dtype=float)
-  # Factors of R = A B C and their first and second derivatives, in Theta order (lat, flex, twist).
-  a, b, cc = _elementary(1, flex), _elementary(0, lat), _elementary(2, twist)
-  gy, gx, gz = _GEN[1], _GEN[0], _GEN[2]
-  h = np.empty((3, 3))
-  for i in range(3):
-    for j in range(3):
-      fa, fb, fc = a, b, cc
-      for k in (i, j):
-        if k == 0:
-          fb = fb @ gx
-        elif k == 1:
-          fa = fa @ gy
-        else:
-          fc = fc @ gz
-      h[i, j] = (fa @ fb @ fc @ c)[2]
-  return mass_kg * gravity_m_s2 * h
+  b, a, c = posture_coordinates(rotation)
+  p0, p1, v2 = (float(x) for x in com_m)
+  sa, ca, sb, cb, sc, cc = math.sin(a), math.cos(a), math.sin(b), math.cos(b), math.sin(c), math.cos(c)
+  v0, v1 = p0 * cc - p1 * sc, p0 * sc + p1 * cc
+  h_aa = sa * v0 - ca * sb * v1 - ca * cb * v2
+  h_bb = -ca * sb * v1 - ca * cb * v2
+  h_cc = sa * v0 - ca * sb * v1
+  h_ab = -sa * cb * v1 + sa * sb * v2
+  h_ac = ca * v1 - sa * sb * v0
+  h_bc = ca * cb * v0
+  return mass_kg * gravity_m_s2 * np.array([[h_bb, h_ab, h_bc], [h_ab, h_aa, h_ac], [h_bc, h_ac, h_cc]])
 
 
 def body_constants(model: TrunkModel) -> tuple[float, np.ndarray]:
@@ -370,7 +359,7 @@ def stiffness_profile(model: TrunkModel, trajectory, activations, q: float = DEF
   hm, hg = np.empty((n, 3, 3)), np.empty((n, 3, 3))
   for k in range(n):
     d = model.set_state(trajectory.qpos[k], trajectory.qvel[k])
-    gain, bias = model.force_gain_bias(d.actuator_length.copy(), d.actuator_velocity.copy())
+    gain, bias = model.state_gain_bias()
     terms = hessian_terms(model, gain, bias, q, stiffness_model, loads)
     h = terms.hessian(act[k])
     hg[k] = terms.gravity

@@ -254,3 +254,15 @@ def test_hand_load_moves_com_and_adds_gravity_moment():
   d.qpos[:] = [1, 0, 0, 0]
   mujoco.mj_inverse(loaded.model, d)
   assert d.qfrc_inverse[1] == pytest.approx(-10 * G * 0.35, rel=1e-9)
+
+
+@pytest.mark.parametrize("activation_dynamics", [False, True])
+def test_state_gain_bias_equals_mujocos_muscle_curves(activation_dynamics):
+  trunk = TrunkModel(load_model(activation_dynamics=activation_dynamics))
+  d = trunk.set_state([0.8, -0.2, 0.3], [0.5, -1.2, 0.7])
+  d.ctrl[:] = 0.3
+  gain, bias = trunk.state_gain_bias()
+  ref_gain, ref_bias = trunk.force_gain_bias(d.actuator_length.copy(), d.actuator_velocity.copy())
+  np.testing.assert_allclose(gain, ref_gain, rtol=1e-12, atol=1e-9)
+  np.testing.assert_allclose(bias, ref_bias, rtol=1e-12, atol=1e-9)
+  assert np.all(d.ctrl == 0.3)  # the command is restored
