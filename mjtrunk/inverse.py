@@ -86,17 +86,15 @@ def muscle_force_vectors(model: TrunkModel, tensions_n) -> tuple[np.ndarray, np.
   tensions = np.asarray(tensions_n, dtype=float)
   if tensions.shape != (model.n_muscles,):
     raise InputError(f"tensions_n: expected shape ({model.n_muscles},), got {tensions.shape}")
-  forces = np.zeros((model.n_muscles, 3))
-  points = np.zeros((model.n_muscles, 3))
   path = d.wrap_xpos.reshape(-1, 3)  # the Python binding stores two points per row
-  for i, t in enumerate(model.tendon_ids):
-    adr, num = d.ten_wrapadr[t], d.ten_wrapnum[t]
-    if num < 2:
-      raise InputError(f"tendon {m.tendon(t).name}: path has fewer than two points")
-    last, before = path[adr + num - 1], path[adr + num - 2]
-    seg = before - last
-    forces[i] = tensions[i] * seg / np.linalg.norm(seg)
-    points[i] = last
+  num = d.ten_wrapnum[model.tendon_ids]
+  if np.any(num < 2):
+    bad = model.tendon_ids[int(np.argmax(num < 2))]
+    raise InputError(f"tendon {m.tendon(bad).name}: path has fewer than two points")
+  last = d.ten_wrapadr[model.tendon_ids] + num - 1
+  points = path[last]
+  seg = path[last - 1] - points
+  forces = (tensions / np.linalg.norm(seg, axis=1))[:, None] * seg
   return forces, points
 
 
