@@ -1,9 +1,10 @@
-"""The tutorial notebooks: committed stripped, in sync with notebooks/build.py, and executed (smoke mode).
+"""The tutorial notebooks: committed stripped, in sync with notebooks/build.py, and executed.
 
 Each notebook runs in a fresh ``python3`` kernel (ipykernel of this interpreter) with
 ``MJTRUNK_SMOKE=1`` and ``MUJOCO_GL=egl``; a failing cell (the notebooks assert the paper's
 qualitative results) fails the test, and each notebook must finish in under
-``NOTEBOOK_LIMIT_S`` seconds.
+``NOTEBOOK_LIMIT_S`` seconds. The full-resolution runs (no smoke flag, ~1 min for all) are
+marked slow.
 """
 
 from __future__ import annotations
@@ -77,28 +78,43 @@ def _outputs(nb, kind):
   return [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if kind in o.get("data", {})]
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_executes_in_smoke_mode(path, monkeypatch, tmp_path):
-  monkeypatch.setenv("MJTRUNK_SMOKE", "1")
-  monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
+def _execute(path, tmp_path, cell_timeout_s):
+  """Execute a notebook in a fresh python3 kernel; returns (executed notebook, wall time in s)."""
   nb = _read(path)
   # One extra cell reports the kernel's environment and smoke flag (not part of the committed notebook).
   nb.cells.append(nbformat.v4.new_code_cell("import sys; print(sys.prefix); print(SMOKE)"))
-  client = nbclient.NotebookClient(nb, timeout=NOTEBOOK_LIMIT_S, kernel_name="python3",
+  client = nbclient.NotebookClient(nb, timeout=cell_timeout_s, kernel_name="python3",
                                    resources={"metadata": {"path": str(tmp_path)}})
   start = time.perf_counter()
   client.execute()  # raises CellExecutionError on the first failing cell
   elapsed = time.perf_counter() - start
   nbformat.write(nb, tmp_path / path.name)  # executed copy, for inspection
   print(f"{path.name}: {elapsed:.1f} s")
-  assert elapsed < NOTEBOOK_LIMIT_S, f"{path.name} took {elapsed:.1f} s"
   errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
   assert not errors
   prefix, smoke = nb.cells[-1].outputs[0]["text"].split()
   assert os.path.realpath(prefix) == os.path.realpath(sys.prefix)  # the kernel runs this (venv) interpreter
-  assert smoke == "True"
   figures = len(_outputs(nb, "image/png"))
   assert figures >= MIN_FIGURES.get(path.stem, 1), f"{path.name} shows {figures} figures"
   if path.stem == "04_reflex_perturbation":
     html = [o["data"]["text/html"] for o in _outputs(nb, "text/html")]
     assert any("<video" in h and "base64," in h for h in html), "no embedded video"
+  return nb, elapsed, smoke
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_notebook_executes_in_smoke_mode(path, monkeypatch, tmp_path):
+  monkeypatch.setenv("MJTRUNK_SMOKE", "1")
+  monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
+  _, elapsed, smoke = _execute(path, tmp_path, NOTEBOOK_LIMIT_S)
+  assert smoke == "True"
+  assert elapsed < NOTEBOOK_LIMIT_S, f"{path.name} took {elapsed:.1f} s"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_notebook_executes_in_full(path, monkeypatch, tmp_path):
+  monkeypatch.delenv("MJTRUNK_SMOKE", raising=False)
+  monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
+  _, _, smoke = _execute(path, tmp_path, 600)
+  assert smoke == "False"
