@@ -475,8 +475,6 @@ def _run_figures(s: scenario_mod.Scenario, runs: list[RunResult], folder: pathli
   trajectory_figures.figure_trajectories(trajectories, path=folder / "trajectories.png")
   simulated = [r for r in runs if r.simulation is not None]
   if simulated:
-    import matplotlib
-    matplotlib.use("Agg")
     from matplotlib.figure import Figure
     fig = Figure(figsize=(8, 4))
     ax = fig.subplots()

@@ -30,8 +30,8 @@ COST_LABELS = {"min_jerk": "minimum jerk", "min_peak_torque": "minimum peak torq
 
 
 def _pyplot():
-  import matplotlib
-  matplotlib.use("Agg", force=False)
+  # No matplotlib.use() here: forcing a backend would switch off inline plots in
+  # notebooks; headless, matplotlib falls back to Agg by itself.
   import matplotlib.pyplot as plt
   return plt
 
