@@ -325,6 +325,26 @@ def header(sweep: Sweep) -> list[str]:
 # Tasks (module-level plain functions: picklable, and wrapped with ray.remote by the Ray backend).
 # --------------------------------------------------------------------------
 
+_BLAS_LIMITED = False
+
+
+def _one_blas_thread() -> None:
+  """Limit BLAS/LAPACK to one thread in this (worker) process, once.
+
+  Decision: every run uses one BLAS thread on every backend. OpenBLAS splits
+  a product differently with the number of threads it gets, which changes
+  the last bits of a result on a busy machine (seen: two process-pool runs
+  of the Monte Carlo example differed by up to 1e-4 relative in 19 of 32
+  rows); with one thread per run each run is bit-reproducible, and the
+  workers do not oversubscribe the cores.
+  """
+  global _BLAS_LIMITED
+  if not _BLAS_LIMITED:
+    from threadpoolctl import threadpool_limits
+    threadpool_limits(1)
+    _BLAS_LIMITED = True
+
+
 def _compiles() -> int:
   from mjtrunk import simulate
   return simulate._compiled.cache_info().misses
@@ -332,6 +352,7 @@ def _compiles() -> int:
 
 def _plan_task(scenario_data: dict) -> tuple[str, Any, str | None]:
   """Make one plan: ``(plan key, plan or None, error or None)``."""
+  _one_blas_thread()
   s = scenario_mod.Scenario(scenario_data)
   try:
     return experiments.plan_key(s), experiments.make_plan(s), None
@@ -344,6 +365,7 @@ def _run_task(run_id: str, scenario_data: dict, plan) -> tuple[str, dict | None,
 
   ``plan`` is the run's plan, or None to make it here (a plan of this run only).
   """
+  _one_blas_thread()
   before = _compiles()
   s = scenario_mod.Scenario(scenario_data)
   try:
@@ -360,11 +382,21 @@ def _run_task(run_id: str, scenario_data: dict, plan) -> tuple[str, dict | None,
 # --------------------------------------------------------------------------
 
 class _Serial:
+  """In this process, with one BLAS thread during each task (the caller's setting is restored)."""
+
   workers = 1
 
   def map_unordered(self, fn: Callable, items: list[tuple]) -> Iterator:
+    from threadpoolctl import threadpool_limits
+    global _BLAS_LIMITED
     for item in items:
-      yield fn(*item)
+      with threadpool_limits(1):
+        limited, _BLAS_LIMITED = _BLAS_LIMITED, True
+        try:
+          result = fn(*item)
+        finally:
+          _BLAS_LIMITED = limited
+      yield result
 
   def put(self, obj):
     return obj
@@ -378,9 +410,10 @@ def _star(args):
   return fn(*item)
 
 
-def _ignore_sigint() -> None:
+def _init_worker() -> None:
   # Ctrl-C goes to the parent, which terminates the workers; the runs in flight are lost, nothing else.
   signal.signal(signal.SIGINT, signal.SIG_IGN)
+  _one_blas_thread()
 
 
 class _Process:
@@ -389,7 +422,7 @@ class _Process:
   def __init__(self, workers: int | None):
     self.workers = workers or os.cpu_count() or 1
     method = "fork" if sys.platform.startswith("linux") else "spawn"
-    self.pool = multiprocessing.get_context(method).Pool(self.workers, initializer=_ignore_sigint)
+    self.pool = multiprocessing.get_context(method).Pool(self.workers, initializer=_init_worker)
 
   def map_unordered(self, fn: Callable, items: list[tuple]) -> Iterator:
     return self.pool.imap_unordered(_star, [(fn, item) for item in items], chunksize=1)

@@ -343,3 +343,20 @@ def _toml(base: dict, grid: dict) -> str:
           f'[[base.perturbation]]\nmoment_nm = {p["moment_nm"]}\nstart_s = {p["start_s"]}\n'
           f'duration_s = {p["duration_s"]}\n[grid]\n'
           + "".join(f'"{k}" = {v}\n' for k, v in grid.items()))
+
+
+def _blas_threads() -> int:
+  from threadpoolctl import threadpool_info
+  return max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
+
+
+def test_runs_use_one_blas_thread_and_serial_restores_the_callers_setting():
+  from threadpoolctl import threadpool_info, threadpool_limits
+  with threadpool_limits(2):
+    assert list(sweep._Serial().map_unordered(_blas_threads, [()])) == [1]
+    assert max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas") == min(2, os.cpu_count())
+  engine = sweep._Process(2)
+  try:
+    assert list(engine.map_unordered(_blas_threads, [(), ()])) == [1, 1]
+  finally:
+    engine.close()
