@@ -61,12 +61,15 @@ def main() -> None:
   args = parser.parse_args()
   sizes = sorted({int(s) for s in args.sizes.split(",")} | {64})
   load0 = os.getloadavg()
-  rows, results = [], {}
+  rows, results, runs_phase = [], {}, {}
 
   def add(label, backend, n, workers):
     wall, summary = timed(n, backend, workers)
     results[(backend, n)] = wall
-    rows.append([label, backend, n, workers or 1, wall, wall / n,
+    runs_phase[(backend, n)] = summary.phase_times_s["runs"]
+    fixed = wall - summary.phase_times_s["runs"]
+    rows.append([label, n, workers or args.workers if backend != "serial" else 1, wall, wall / n,
+                 summary.phase_times_s["runs"], summary.phase_times_s["runs"] / n, fixed,
                  max(summary.compiles_by_worker.values(), default=0)])
     print(f"  {label}: {n} runs in {wall:.2f} s", flush=True)
 
@@ -88,26 +91,38 @@ def main() -> None:
   load1 = os.getloadavg()
 
   speedup = results[("serial", 64)] / results[("process", 64)]
-  lines = [f"Process pool speedup over serial at 64 runs: **{speedup:.2f}x** "
-           f"(target >= 1.7x on {args.workers} cores: {'met' if speedup >= 1.7 else 'NOT met'})."]
+  speedup_runs = runs_phase[("serial", 64)] / runs_phase[("process", 64)]
+  lines = [f"Process pool speedup over serial at 64 runs: **{speedup:.2f}x** whole sweep, **{speedup_runs:.2f}x** "
+           f"runs phase (target >= 1.7x on {args.workers} cores: {'met' if speedup >= 1.7 else 'NOT met'} / "
+           f"{'met' if speedup_runs >= 1.7 else 'NOT met'}). The fixed part (one shared plan, made by one "
+           "worker while the other waits; the aggregate report and its figures) does not parallelise."]
   if ("ray", 64) in results:
     overhead = results[("ray", 64)] / results[("process", 64)] - 1
-    lines.append(f"Ray overhead over the process pool at 64 runs: **{100 * overhead:+.0f}%** "
-                 f"(target <= 25%: {'met' if overhead <= 0.25 else 'NOT met'}); local Ray start "
-                 f"{ray_init:.1f} s, not included.")
+    overhead_runs = runs_phase[("ray", 64)] / runs_phase[("process", 64)] - 1
+    lines.append(f"Ray overhead over the process pool at 64 runs: **{100 * overhead:+.0f}%** whole sweep, "
+                 f"**{100 * overhead_runs:+.0f}%** runs phase (target <= 25%: "
+                 f"{'met' if overhead <= 0.25 else 'NOT met'} / {'met' if overhead_runs <= 0.25 else 'NOT met'}); "
+                 f"local Ray start {ray_init:.1f} s, not included.")
   per_run = {n: results[("process", n)] / n for n in sizes}
+  per_run_phase = {n: runs_phase[("process", n)] / n for n in sizes}
   spread = max(per_run.values()) / min(per_run.values())
-  lines.append("Process pool time per run: " + ", ".join(f"{per_run[n]:.3f} s at {n}" for n in sizes)
-               + f" (max/min {spread:.2f}).")
+  spread_phase = max(per_run_phase.values()) / min(per_run_phase.values())
+  lines.append("Process pool time per run, whole sweep: " + ", ".join(f"{per_run[n]:.3f} s at {n}" for n in sizes)
+               + f" (max/min {spread:.2f}); runs phase: "
+               + ", ".join(f"{per_run_phase[n]:.4f} s at {n}" for n in sizes) + f" (max/min {spread_phase:.2f}).")
   if len(sizes) >= 2:
     lo, hi = sizes[-2], sizes[-1]
     marginal = (results[("process", hi)] - results[("process", lo)]) / (hi - lo)
     lines.append(f"Marginal time per run from {lo} to {hi} runs: {marginal:.3f} s (fixed costs such as the "
                  "plan and the pool start excluded).")
+  lines.append("Models compiled per worker: the pool's workers are forked from this process, which compiled "
+               "the 4 delay models in the serial run, so they inherit them (0); Ray workers compile each model "
+               "they meet once (at most 4).")
   lines.append(f"Load average (1 min) {load0[0]:.2f} before, {load1[0]:.2f} after: the machine is shared, "
                "each timing is a single measurement.")
   report("sweep", "Sweep backends (Case 4 setting, 1 s simulations, gain x delay)",
-         ["backend", "kind", "runs", "workers", "wall (s)", "s per run", "max models compiled per worker"],
+         ["backend", "runs", "workers", "wall (s)", "s per run", "runs phase (s)", "runs phase per run (s)",
+          "fixed: design + plan + report (s)", "max models compiled per worker"],
          rows, notes="\n".join(f"- {line}" for line in lines))
 
 

@@ -64,6 +64,7 @@ loads they reached before diverging.
 
 from __future__ import annotations
 
+import collections
 import csv
 import dataclasses
 import hashlib
@@ -360,17 +361,39 @@ def _plan_task(scenario_data: dict) -> tuple[str, Any, str | None]:
     return experiments.plan_key(s), None, str(e)
 
 
-def _run_task(run_id: str, scenario_data: dict, plan) -> tuple[str, dict | None, str | None, tuple[int, int]]:
+_WORKER_PLANS: collections.OrderedDict = collections.OrderedDict()
+_WORKER_PLANS_MAX = 8
+
+
+def _worker_plan(key: str, plan):
+  """The worker's copy of a shared plan: the first one received, kept (LRU, 8 plans) by plan key.
+
+  A plan arrives as a fresh copy with every task (pickled, or from Ray's
+  object store); keeping the first copy keeps what the simulation caches on
+  it (the planned kinematics on the step grid), so each worker pays for
+  those once per plan, as the serial backend does.
+  """
+  if key in _WORKER_PLANS:
+    _WORKER_PLANS.move_to_end(key)
+    return _WORKER_PLANS[key]
+  _WORKER_PLANS[key] = plan
+  while len(_WORKER_PLANS) > _WORKER_PLANS_MAX:
+    _WORKER_PLANS.popitem(last=False)
+  return plan
+
+
+def _run_task(run_id: str, scenario_data: dict, plan_key: str,
+              plan) -> tuple[str, dict | None, str | None, tuple[int, int]]:
   """One run: ``(run id, metrics or None, error or None, (worker pid, models compiled))``.
 
-  ``plan`` is the run's plan, or None to make it here (a plan of this run only).
+  ``plan`` is the run's shared plan, or None to make it here (a plan of this
+  run only).
   """
   _one_blas_thread()
   before = _compiles()
   s = scenario_mod.Scenario(scenario_data)
   try:
-    if plan is None:
-      plan = experiments.make_plan(s)
+    plan = experiments.make_plan(s) if plan is None else _worker_plan(plan_key, plan)
     metrics, error = experiments.sweep_metrics(s, plan), None
   except NumericalError as e:
     metrics, error = None, str(e)
@@ -608,6 +631,8 @@ class SweepSummary:
     compiles_by_worker: models compiled by :func:`mjtrunk.simulate.model_for`
       during the runs, per worker process id.
     wall_time_s: wall time of this call.
+    phase_times_s: wall time of its phases: ``expand`` (design and
+      validation), ``plans`` (shared plans), ``runs`` and ``aggregate``.
     aggregate: :func:`aggregate`'s summary.
   """
 
@@ -619,6 +644,7 @@ class SweepSummary:
   plans_made: int
   compiles_by_worker: dict[int, int]
   wall_time_s: float
+  phase_times_s: dict[str, float]
   aggregate: dict
 
 
@@ -652,6 +678,7 @@ def run(sweep: Sweep, out_dir: str | os.PathLike, backend: str = "process", work
   if address and backend != "ray":
     raise InputError(f"address: only used by the ray backend, got --backend {backend}")
   runs = expand(sweep)
+  phases = {"expand": time.perf_counter() - t0, "plans": 0.0, "runs": 0.0}
   out = pathlib.Path(out_dir)
   if out.exists() and not out.is_dir():
     raise InputError(f"--out: {out} exists and is not a folder")
@@ -675,6 +702,7 @@ def run(sweep: Sweep, out_dir: str | os.PathLike, backend: str = "process", work
       ok = False
       try:
         plans, plan_errors = {}, {}
+        t1 = time.perf_counter()
         if shared:
           with tqdm(total=len(shared), desc="plans", unit="plan", disable=not progress) as bar:
             for key, plan, error in engine.map_unordered(_plan_task, [(r.scenario.to_dict(),)
@@ -685,6 +713,8 @@ def run(sweep: Sweep, out_dir: str | os.PathLike, backend: str = "process", work
                 plan_errors[key] = error
               bar.update(1)
           plans_made = len(plans)
+        t2 = time.perf_counter()
+        phases["plans"] = t2 - t1
         by_id = {r.run_id: r for r in todo}
         with tqdm(total=len(runs), initial=len(runs) - len(todo), desc=f"sweep {sweep.name} [{backend}]",
                   unit="run", disable=not progress) as bar:
@@ -698,20 +728,23 @@ def run(sweep: Sweep, out_dir: str | os.PathLike, backend: str = "process", work
             if keys[r.run_id] in plan_errors:
               record(r.run_id, None, plan_errors[keys[r.run_id]])
               failed += 1
-          items = [(r.run_id, r.scenario.to_dict(), plans.get(keys[r.run_id])) for r in todo
+          items = [(r.run_id, r.scenario.to_dict(), keys[r.run_id], plans.get(keys[r.run_id])) for r in todo
                    if keys[r.run_id] not in plan_errors]
           for run_id, metrics, error, (pid, n_compiled) in engine.map_unordered(_run_task, items):
             record(run_id, metrics, error)
             failed += error is not None
             compiles[pid] = compiles.get(pid, 0) + n_compiled
+        phases["runs"] = time.perf_counter() - t2
         ok = True
       finally:
         engine.close(ok)
   finally:
     appender.close()
+  t3 = time.perf_counter()
   summary = aggregate(sweep, out, runs)
+  phases["aggregate"] = time.perf_counter() - t3
   return SweepSummary(results, len(runs), len(runs) - len(todo), len(todo), failed, plans_made, compiles,
-                      time.perf_counter() - t0, summary)
+                      time.perf_counter() - t0, phases, summary)
 
 
 def _provenance(sweep: Sweep) -> dict:
