@@ -26,9 +26,15 @@ def run(args) -> int:
   import dataclasses
   from mjtrunk import sweep
   from mjtrunk.cli.common import print_json
+  import sys
   s = sweep.load(args.sweep)
-  summary = sweep.run(s, args.out, backend=args.backend, workers=args.workers, address=args.address,
-                      progress=not args.quiet)
+  try:
+    summary = sweep.run(s, args.out, backend=args.backend, workers=args.workers, address=args.address,
+                        progress=not args.quiet)
+  except KeyboardInterrupt:
+    print(f"mjtrunk sweep: interrupted; the finished runs are in {args.out}/{sweep.RESULTS_FILE} "
+          "(only the runs in flight were lost); run the same command to resume", file=sys.stderr)
+    return 130
   if args.json:
     out = dataclasses.asdict(summary)
     out["results"] = str(summary.results)
