@@ -10,7 +10,14 @@ from __future__ import annotations
 
 
 class InputError(ValueError):
-  """Invalid user input; ``str(error)`` names the field and the allowed values."""
+  """Invalid user input; ``str(error)`` names the field and the allowed values.
+
+  The message is always one line: line breaks that come from user data (a key
+  named ``"a\\nb"``) are shown escaped.
+  """
+
+  def __init__(self, message: str):
+    super().__init__(str(message).replace("\r", "\\r").replace("\n", "\\n"))
 
 
 class NumericalError(RuntimeError):

@@ -22,6 +22,7 @@ keyed by its value, and reflex gain and delay under ``"gain"`` /
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import hashlib
@@ -77,6 +78,20 @@ SWEEP_METRIC_KEYS = (*simulate.METRIC_KEYS, "mean_compression_n", "peak_anterior
                      "min_stability_eigenvalue_nm_rad", "divergence_time_s",
                      *(f"exceeds_{name}" for name in injury.LIMITS))
 """Columns of a sweep's results table after the run parameters."""
+
+
+@contextlib.contextmanager
+def one_blas_thread():
+  """Run numerical work with one BLAS thread.
+
+  Decision: SciPy's optimizers and NumPy's linear algebra give results that
+  depend in the last bits on OpenBLAS's thread count on a busy machine; one
+  thread makes every run bit-reproducible (and is faster for these small
+  problems). Used by every entry point of this module and by the sweeps.
+  """
+  from threadpoolctl import threadpool_limits
+  with threadpool_limits(1):
+    yield
 
 
 def paper_case(name: str) -> scenario_mod.Scenario:
@@ -216,19 +231,20 @@ def run_one(s: scenario_mod.Scenario, overrides: dict | None = None,
   """Run one scenario (no ``vary``); ``plans`` caches plans by :func:`plan_key`."""
   plans = {} if plans is None else plans
   key = plan_key(s)
-  if key not in plans:
-    plans[key] = make_plan(s)
-  planned = plans[key]
-  if s["simulation.enabled"]:
-    result = simulate_scenario(s, planned)
-    metrics = result.metrics()
-    if result.diverged:
-      metrics.update(divergence_time_s=result.divergence_time_s, divergence_reason=result.divergence_reason)
-    assessment = simulation_injury(result)
-  else:
-    result = None
-    metrics = plan_metrics(planned)
-    assessment = plan_injury(planned)
+  with one_blas_thread():
+    if key not in plans:
+      plans[key] = make_plan(s)
+    planned = plans[key]
+    if s["simulation.enabled"]:
+      result = simulate_scenario(s, planned)
+      metrics = result.metrics()
+      if result.diverged:
+        metrics.update(divergence_time_s=result.divergence_time_s, divergence_reason=result.divergence_reason)
+      assessment = simulation_injury(result)
+    else:
+      result = None
+      metrics = plan_metrics(planned)
+      assessment = plan_injury(planned)
   return RunResult(s, dict(overrides or {}), planned, result, metrics, assessment)
 
 

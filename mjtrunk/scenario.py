@@ -122,7 +122,8 @@ SCHEMA: dict[str, Any] = {
     "reflex": {
         "enabled": _Field("boolean", True),
         "gain": _num(150.0, lambda v: 0 <= v <= 10000, "a number in [0, 10000]"),
-        "delay_ms": _num(15.0, lambda v: 0 <= v <= 200, "a number in [0, 200] ms"),
+        "delay_ms": _num(15.0, lambda v: 0 <= v <= 200 and v == round(v),
+                         "a whole number of ms (the 1 ms physics step) in [0, 200]"),
     },
     "simulation": {
         "enabled": _Field("boolean", True),

@@ -277,20 +277,6 @@ def latin_hypercube(n: int, ranges: dict[str, tuple[float, ...]], seed: int) -> 
   return points
 
 
-_SIM_TIMESTEP_S = inspect.signature(simulate.simulate).parameters["timestep_s"].default
-
-
-def _check_runnable(s: scenario_mod.Scenario) -> None:
-  """Checks the simulation makes that scenario validation does not (so they fail before any run)."""
-  if s["simulation.enabled"]:
-    try:
-      spindle.delay_steps(s["reflex.delay_ms"] * 1e-3, _SIM_TIMESTEP_S)
-    except InputError:
-      raise InputError(f"reflex.delay_ms: expected a whole number of simulation steps "
-                       f"({_SIM_TIMESTEP_S * 1e3:g} ms), got {s['reflex.delay_ms']!r}; "
-                       "for a random range use [low, high, step]") from None
-
-
 def expand(sweep: Sweep) -> list[Run]:
   """All runs of a sweep in design order, validated (raises InputError before anything runs).
 
@@ -304,10 +290,11 @@ def expand(sweep: Sweep) -> list[Run]:
       overrides = {**g, **r}
       try:
         s = sweep.base.replace(overrides)
-        _check_runnable(s)
       except InputError as e:
         point = ", ".join(f"{k} = {v!r}" for k, v in overrides.items())
-        raise InputError(f"run ({point}): {e}") from None
+        hint = ("; for a random range use [low, high, step]"
+                if any(str(e).startswith(f"{path}:") for path in sweep.ranges) else "")
+        raise InputError(f"run ({point}): {e}{hint}") from None
       run_id = run_id_of(s)
       if run_id in seen:
         continue
@@ -848,8 +835,6 @@ _FIGURE_METRICS = {"final_angle_error_rad": "|final flexion error| (deg)",
 
 def _figures(sweep: Sweep, rows: list[dict], folder: pathlib.Path) -> list[pathlib.Path]:
   """Heat maps over two grid axes (gain x delay when both are axes), else scatter plots over two axes."""
-  import matplotlib
-  matplotlib.use("Agg")
   from matplotlib.figure import Figure
   paths = []
   grid_axes = [a for a in sweep.grid if all(_is_number(r[a]) for r in rows)]

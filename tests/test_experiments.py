@@ -153,7 +153,7 @@ def test_bad_scenario_exits_2_and_writes_nothing(tmp_path):
   proc = subprocess.run([sys.executable, "-m", "mjtrunk", "run", str(bad), "--out", str(out)],
                         capture_output=True, text=True, cwd=REPO)
   assert proc.returncode == 2
-  assert proc.stderr.strip() == ("mjtrunk run: error: reflex.delay_ms: expected a number in [0, 200] ms, "
+  assert proc.stderr.strip() == ("mjtrunk run: error: reflex.delay_ms: expected a whole number of ms (the 1 ms physics step) in [0, 200], "
                                  "got -3.0")
   assert not out.exists() and not list(tmp_path.glob(".out*"))
 

@@ -64,7 +64,9 @@ mass_kg = 80
 
 @pytest.mark.parametrize("text, message", [
     ("[reflex]\ngian = 3\n", r"^reflex\.gian: unknown key; expected one of enabled, gain, delay_ms$"),
-    ("[reflex]\ndelay_ms = -5\n", r"^reflex\.delay_ms: expected a number in \[0, 200\] ms, got -5\.0$"),
+    ("[reflex]\ndelay_ms = -5\n",
+     r"^reflex\.delay_ms: expected a whole number of ms \(the 1 ms physics step\) in \[0, 200\], got -5\.0$"),
+    ("[reflex]\ndelay_ms = 12.5\n", r"^reflex\.delay_ms: expected a whole number of ms .*got 12\.5$"),
     ("[reflex]\ndelay_ms = 'long'\n", r"^reflex\.delay_ms: expected a finite number, got str 'long'$"),
     ("[movement]\nduration_s = 0\n", r"^movement\.duration_s: expected a number in \(0, 10\] s"),
     ("[movement]\ntarget_deg = [60, 0]\n", r"^movement\.target_deg: expected a list of 3 finite numbers"),

@@ -116,7 +116,7 @@ def test_latin_hypercube_is_stratified_seeded_and_crossed_with_the_grid():
      "already a grid axis"),
     ({"random": {"samples": 4, "ranges": {"reflex.delay_ms": [0, 50, 0]}}}, "with 0 < step <= high - low"),
     ({"grid": {"reflex.delay_ms": [15, 12.5]}},
-     "run (reflex.delay_ms = 12.5): reflex.delay_ms: expected a whole number of simulation steps (1 ms)"),
+     "grid.reflex.delay_ms[1]: reflex.delay_ms: expected a whole number of ms (the 1 ms physics step)"),
     ({"random": {"samples": 4, "ranges": {"reflex.delay_ms": [0, 50]}}}, "for a random range use [low, high, step]"),
     ({"axes": {}}, "axes: unknown key"),
     ({"base": {**BASE, "vary": {"reflex.gain": [1, 2]}}}, "base.vary: a sweep's base scenario must not have"),
