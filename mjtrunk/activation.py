@@ -203,7 +203,7 @@ class FrameProblem:
 def frame_problem(model: TrunkModel, qpos, qvel, torque, q: float = stability.DEFAULT_Q,
                   stiffness_model: str = "first_order", loads: Sequence[stability.Load] = ()) -> FrameProblem:
   """Build one frame's QP data (sets the model's state)."""
-  d = model.set_state(qpos, qvel)
+  model.set_state(qpos, qvel)
   gain, bias = model.state_gain_bias()
   terms = stability.hessian_terms(model, gain, bias, q, stiffness_model, loads)
   moment = terms.moment

@@ -358,7 +358,7 @@ def stiffness_profile(model: TrunkModel, trajectory, activations, q: float = DEF
   achieved, required, lam = np.empty(n), np.empty(n), np.empty(n)
   hm, hg = np.empty((n, 3, 3)), np.empty((n, 3, 3))
   for k in range(n):
-    d = model.set_state(trajectory.qpos[k], trajectory.qvel[k])
+    model.set_state(trajectory.qpos[k], trajectory.qvel[k])
     gain, bias = model.state_gain_bias()
     terms = hessian_terms(model, gain, bias, q, stiffness_model, loads)
     h = terms.hessian(act[k])

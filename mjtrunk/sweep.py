@@ -68,7 +68,6 @@ import collections
 import csv
 import dataclasses
 import hashlib
-import inspect
 import io
 import itertools
 import json
@@ -83,7 +82,7 @@ from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
-from mjtrunk import experiments, scenario as scenario_mod, simulate, spindle
+from mjtrunk import experiments, scenario as scenario_mod, simulate
 from mjtrunk._io import write_json_atomic, write_text_atomic
 from mjtrunk.errors import InputError, NumericalError
 from mjtrunk.report import injury
@@ -334,7 +333,6 @@ def _one_blas_thread() -> None:
 
 
 def _compiles() -> int:
-  from mjtrunk import simulate
   return simulate._compiled.cache_info().misses
 
 

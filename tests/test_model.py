@@ -73,8 +73,7 @@ def test_body_mass_scaling_is_a_parameter(table):
 
 
 def test_lengthrange_makes_normalised_length_l_over_l0(trunk):
-  m, d = trunk.model, trunk.data
-  trunk.set_state(np.array([0.4, 0.1, -0.2]))
+  m = trunk.model
   l0 = trunk.l0_m
   np.testing.assert_allclose(l0, trunk.lengths(np.zeros(3)), rtol=1e-12)
   rng = m.actuator_gainprm[:, :2]

@@ -15,7 +15,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-  import json
   import pathlib
   from mjtrunk import experiments
   writers = []
