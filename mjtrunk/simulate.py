@@ -577,7 +577,7 @@ def _post_process(model, result: SimulationResult, loads: bool, stability: bool,
   on that step, and ``a_com`` from the angular acceleration the integrator
   actually produced, ``(qvel_k+1 - qvel_k) / dt`` (trunk frame); the
   perturbation is a pure moment and adds no force. ``lambda_min`` of the
-  paper's first-order joint Hessian (:func:`mjtrunk.stability.hessian_terms`,
+  paper's first-order joint Hessian (:func:`mjtrunk.stability.lambda_min_at_tensions`,
   Bergmark ``q``, 4 by default) at the actual lengths and the tensions MuJoCo applied (so
   activation dynamics and the force-velocity effect are included).
   """
@@ -590,7 +590,6 @@ def _post_process(model, result: SimulationResult, loads: bool, stability: bool,
     return
   dt = result.settings["timestep_s"]
   mass = float(model.body_subtreemass[tm.trunk_id])
-  zeros = np.zeros(model.nu)
   rot = np.empty((n, 3, 3))
   muscle_sum = np.empty((n, 3))  # world frame
   com = None
@@ -603,12 +602,9 @@ def _post_process(model, result: SimulationResult, loads: bool, stability: bool,
     if loads:
       forces, _ = inverse.muscle_force_vectors(tm, result.muscle_force_n[k])
       muscle_sum[k] = forces.sum(axis=0)
-    if stability:
-      # H is linear in tension: H = H_g + sum_i T_i (q / l_i) r_i r_i^T. With
-      # gain = 0 and bias = -T (the tension MuJoCo applied on this step),
-      # hessian_terms' constant part is exactly H at the applied forces.
-      terms = _stability.hessian_terms(tm, zeros, -result.muscle_force_n[k], q=q)
-      result.stability_eigenvalue[k] = _stability.min_eigen(terms.constant)[0]
+  if stability:  # H at the tensions MuJoCo applied on each step
+    result.stability_eigenvalue[:] = _stability.lambda_min_at_tensions(tm, result.qpos[:n], result.muscle_force_n,
+                                                                       q=q)
   if loads:
     w = result.qvel[:n]
     dw = np.diff(result.qvel, axis=0) / dt

@@ -301,6 +301,42 @@ def hessian_terms(model: TrunkModel, gain, bias, q: float = DEFAULT_Q, stiffness
   return HessianTerms(constant, per_act, grav, unit, moment, lengths, arms)
 
 
+def lambda_min_at_tensions(model: TrunkModel, qpos, tensions_n, q: float = DEFAULT_Q,
+                           loads: Sequence[Load] = ()) -> np.ndarray:
+  """Smallest eigenvalue of the first-order Hessian at given states and tensions, N m/rad, ``(n,)``.
+
+  The batched form of ``min_eigen(hessian_terms(model, 0, -T, q).constant)``
+  (``H = H_g + sum_i q T_i / l_i r_i r_i^T``) for a recorded movement: one
+  position stage per state, then one vectorised eigenvalue solve.
+
+  Args:
+    model: the trunk model (its ``data`` is used as scratch).
+    qpos: ``(n, 4)`` joint quaternions.
+    tensions_n: ``(n, n_muscles)`` muscle tensions, N (>= 0).
+    q: Bergmark coefficient; loads: extra held masses.
+  """
+  q = check_q(q)
+  qpos = np.asarray(qpos, dtype=float).reshape(-1, 4)
+  tensions = np.asarray(tensions_n, dtype=float)
+  n = qpos.shape[0]
+  if tensions.shape != (n, model.n_muscles):
+    raise InputError(f"tensions_n: expected shape ({n}, {model.n_muscles}), got {tensions.shape}")
+  m, d = model.model, model.data
+  arms = np.empty((n, model.n_muscles, 3))
+  lengths = np.empty((n, model.n_muscles))
+  grav = np.empty((n, 3, 3))
+  for k in range(n):
+    d.qpos[:] = qpos[k]
+    mujoco.mj_fwdPosition(m, d)
+    rotation = model.rotation()
+    arms[k] = model._dense_moment() @ coordinate_jacobian(posture_coordinates(rotation))
+    lengths[k] = d.actuator_length
+    grav[k] = external_hessian(rotation, model, loads)
+  stiffness = q * tensions / lengths
+  h = grav + np.einsum("ki,kij,kil->kjl", stiffness, arms, arms)
+  return np.linalg.eigvalsh(h)[:, 0]
+
+
 def min_eigen(h) -> tuple[float, np.ndarray]:
   """Smallest eigenvalue (N m/rad) and its unit eigenvector ``(3,)`` of a symmetric (3, 3)."""
   w, v = np.linalg.eigh(0.5 * (np.asarray(h) + np.asarray(h).T))

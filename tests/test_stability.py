@@ -172,3 +172,16 @@ def test_stiffness_profile_against_result(tm):
 def test_bad_input(tm, call, field):
   with pytest.raises(InputError, match=field):
     call(tm)
+
+
+def test_batched_lambda_min_equals_the_per_frame_hessian(tm):
+  from mjtrunk.model import cardan_to_ball
+  rng = np.random.default_rng(11)
+  postures = rng.uniform([-0.2, -0.3, -0.3], [1.1, 0.3, 0.3], size=(6, 3))
+  qpos = cardan_to_ball(postures)[0]
+  tensions = rng.uniform(0, 400, size=(6, tm.n_muscles))
+  batched = stability.lambda_min_at_tensions(tm, qpos, tensions, q=7.0)
+  for k in range(6):
+    tm.set_state(qpos[k])
+    terms = stability.hessian_terms(tm, np.zeros(tm.n_muscles), -tensions[k], q=7.0)
+    assert batched[k] == pytest.approx(stability.min_eigen(terms.constant)[0], abs=1e-9)
