@@ -35,6 +35,15 @@ def machine() -> str:
   return f"{platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}"
 
 
+def save(topic: str, text: str) -> pathlib.Path:
+  """Print a finished Markdown table and save it as ``benchmarks/results/<topic>.md``."""
+  print(text)
+  RESULTS.mkdir(exist_ok=True)
+  path = RESULTS / f"{topic}.md"
+  path.write_text(text)
+  return path
+
+
 def report(topic: str, title: str, header: list[str], rows: list[list[object]], notes: str = "") -> str:
   """Print a Markdown table and save it to ``benchmarks/results/<topic>.md``."""
   def fmt(v):
@@ -45,7 +54,5 @@ def report(topic: str, title: str, header: list[str], rows: list[list[object]], 
   if notes:
     lines += ["", notes]
   text = "\n".join(lines) + "\n"
-  print(text)
-  RESULTS.mkdir(exist_ok=True)
-  (RESULTS / f"{topic}.md").write_text(text)
+  save(topic, text)
   return text

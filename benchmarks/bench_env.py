@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import pathlib
 import platform
 import time
 
@@ -28,6 +27,7 @@ import mujoco
 import numpy as np
 
 from mjtrunk import env
+from _common import save
 
 
 def _paired_times(environment, model, data, actions, n_sub):
@@ -108,12 +108,7 @@ def main(argv=None) -> str:
             f"{platform.processor() or 'cpu'}, Python {platform.python_version()}, mujoco {mujoco.__version__}; "
             f"paired: {args.steps} control steps timed back to back on both sides, medians; blocks: 300 control steps "
             f"per side in alternating blocks, best of 5. Target: ratio ≤ 2.\n\n")
-  print(table)
-  out = pathlib.Path(__file__).resolve().parent / "results" / "env.md"
-  out.parent.mkdir(parents=True, exist_ok=True)
-  tmp = out.with_suffix(".md.tmp")
-  tmp.write_text(header + table + "\n")
-  tmp.replace(out)
+  save("env", header + table + "\n")
   return table
 
 

@@ -29,6 +29,7 @@ import numpy as np
 
 from mjtrunk import render
 from mjtrunk.model import cardan_to_ball
+from _common import save
 
 SIZE = (640, 480)
 FPS = 30
@@ -110,10 +111,7 @@ def main() -> str:
   lines += ["", f"Whole 1 s video (side): {video_side:.2f} s wall, {bytes_side / 1024:.0f} KiB "
             f"({verdict} the <= {TARGET_S:g} s target); both cameras: {video_both:.2f} s.", ""]
   table = "\n".join(lines)
-  print(table)
-  results = pathlib.Path(__file__).resolve().parent / "results" / "render.md"
-  results.parent.mkdir(parents=True, exist_ok=True)
-  results.write_text(table)
+  save("render", table)
   return table
 
 

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import pathlib
 import platform
 import statistics
 import time
@@ -37,6 +36,7 @@ import numpy as np
 from mujoco import rollout
 
 from mjtrunk import simulate as sim
+from _common import save
 
 
 def main() -> int:
@@ -117,11 +117,7 @@ def main() -> int:
             f"difference at the end {replay_error:.2e} (0 = the same engine path).",
             f"Requirement: simulate loop <= 3x rollout: {'met' if med['simulate loop'] <= 3 * base else 'NOT met'} "
             f"({med['simulate loop'] / base:.2f}x)."]
-  text = "\n".join(lines) + "\n"
-  print(text)
-  out = pathlib.Path(__file__).parent / "results" / "simulate.md"
-  out.parent.mkdir(parents=True, exist_ok=True)
-  out.write_text(text)
+  save("simulate", "\n".join(lines) + "\n")
   return 0
 
 

@@ -14,16 +14,15 @@ from __future__ import annotations
 
 import datetime
 import math
-import pathlib
 import platform
 import time
 
 import numpy as np
 from scipy import optimize as sopt
 
-from mjtrunk import _io
 from mjtrunk import trajectory as tr
 from mjtrunk.model import load_model
+from _common import save
 
 REPEATS = 3
 COSTS = ("min_jerk", "min_peak_torque", "min_energy")
@@ -73,9 +72,7 @@ def main() -> str:
           f"time / mjtrunk dedicated-solver time, same run, same vectorized torques; best of {REPEATS} for "
           f"mjtrunk, one run for the plain baseline. Costs: min_jerk rad^2/s^5, min_peak_torque N m, "
           f"min_energy N^2 m^2 s (lower is better).\n\n{table}\n")
-  out = pathlib.Path(__file__).parent / "results" / "trajectory.md"
-  _io.write_text_atomic(out, text)
-  print(text)
+  save("trajectory", text)
   return text
 
 

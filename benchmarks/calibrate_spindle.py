@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import datetime
 import math
-import pathlib
 import platform
 import sys
 
 import numpy as np
 
 from mjtrunk import simulate, spindle
+from _common import save
 
 KV_GRID = (0.0, 0.001, 0.0015, 0.002, 0.0025, 0.003, 0.004, 0.005, 0.007, 0.01, 0.03, 0.1, 0.3, 1.0)
 G_GRID = tuple(np.geomspace(0.01, 1000.0, 26))
@@ -91,11 +91,7 @@ def main() -> int:
   lines += ["", f"Chosen: k_v = {result['velocity_gain']:g} s^0.3, c = {result['rate_to_activation']:.6g} "
             f"per (impulse/s) (g* = {result['rate_to_activation'] * TARGET_GAIN:.6g}), RMS error "
             f"{result['rms_opt_rad']:.5f} rad vs {result['no_reflex_rms_rad']:.5f} rad without reflex."]
-  text = "\n".join(lines) + "\n"
-  print(text)
-  out = pathlib.Path(__file__).parent / "results" / "spindle_calibration.md"
-  out.parent.mkdir(parents=True, exist_ok=True)
-  out.write_text(text)
+  save("spindle_calibration", "\n".join(lines) + "\n")
   return 0
 
 
