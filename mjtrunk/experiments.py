@@ -39,6 +39,7 @@ from mjtrunk import activation, inverse, scenario as scenario_mod, simulate, tra
 from mjtrunk.errors import NumericalError
 from mjtrunk.model import TrunkModel, load_model
 from mjtrunk.report import injury
+from mjtrunk.report.tables import Table
 
 PAPER_COSTS = ("min_peak_torque", "min_jerk", "min_energy")
 
@@ -404,8 +405,6 @@ def _flat_rows(runs: list[RunResult]) -> Table:
   header = axes + keys
   return header, [[r.overrides[a] for a in axes] + [r.metrics.get(k) for k in keys] for r in runs]
 
-
-Table = tuple  # (header, rows), see mjtrunk.report.tables
 
 
 def _time_series_table(r: RunResult) -> Table:
