@@ -30,15 +30,18 @@ import json
 import math
 import pathlib
 import platform
+import shutil
 from typing import Any
 
 import mujoco
 import numpy as np
 
 from mjtrunk import activation, inverse, scenario as scenario_mod, simulate, trajectory
-from mjtrunk.errors import NumericalError
+from mjtrunk._io import csv_text, write_json_atomic, write_text_atomic
+from mjtrunk.errors import InputError, NumericalError
 from mjtrunk.model import TrunkModel, load_model
 from mjtrunk.report import injury
+from mjtrunk.report import tables
 from mjtrunk.report.tables import Table
 
 PAPER_COSTS = ("min_peak_torque", "min_jerk", "min_energy")
@@ -313,7 +316,7 @@ def nest(runs: list[RunResult], vary: dict[str, list]) -> dict:
   return out
 
 
-def model_sha256(options: dict | None = None) -> str:
+def model_sha256() -> str:
   from mjtrunk.model import default_model_path
   return hashlib.sha256(default_model_path().read_bytes()).hexdigest()
 
@@ -339,7 +342,6 @@ def provenance(scenarios: dict[str, Any]) -> dict:
   }
 
 
-
 # --------------------------------------------------------------------------
 # Output folders.
 # --------------------------------------------------------------------------
@@ -357,16 +359,13 @@ class _AtomicFolder:
     self.tmp = self.final.with_name(f".{self.final.name}.partial")
 
   def __enter__(self) -> pathlib.Path:
-    import shutil
     if self.final.exists() and not self.final.is_dir():
-      from mjtrunk.errors import InputError
       raise InputError(f"--out: {self.final} exists and is not a folder")
     shutil.rmtree(self.tmp, ignore_errors=True)
     self.tmp.mkdir(parents=True)
     return self.tmp
 
   def __exit__(self, exc_type, exc, tb):
-    import shutil
     if exc_type is not None:
       shutil.rmtree(self.tmp, ignore_errors=True)
       return False
@@ -380,8 +379,6 @@ class _AtomicFolder:
 
 
 def _write_tables(folder: pathlib.Path, named_tables) -> None:
-  from mjtrunk._io import write_text_atomic
-  from mjtrunk.report import tables
   folder.mkdir(parents=True, exist_ok=True)
   for stem, title, table in named_tables:
     write_text_atomic(folder / f"{stem}.csv", tables.to_csv(table))
@@ -404,7 +401,6 @@ def _flat_rows(runs: list[RunResult]) -> Table:
   axes = list(runs[0].overrides) if runs else []
   header = axes + keys
   return header, [[r.overrides[a] for a in axes] + [r.metrics.get(k) for k in keys] for r in runs]
-
 
 
 def _time_series_table(r: RunResult) -> Table:
@@ -447,7 +443,6 @@ def write_run(s: scenario_mod.Scenario, out_dir, progress: bool = True) -> pathl
   (a row of scalar metrics per run), ``timeseries/<run>.csv``, ``figures/``
   and ``README.md``.
   """
-  from mjtrunk._io import csv_text, write_json_atomic, write_text_atomic
   runs = run_scenario(s, progress=progress)
   with _AtomicFolder(out_dir) as tmp:
     summary = {"provenance": provenance({s.name: s}), "scenario": s.name,
@@ -593,7 +588,6 @@ def paper_figures(cases: dict[str, list[RunResult]], folder: pathlib.Path) -> li
 
 def paper_tables(cases: dict[str, list[RunResult]]) -> list[tuple[str, str, Table]]:
   """``(file stem, title, table)`` of Tables 4-7 and the Case 3-5 result tables."""
-  from mjtrunk.report import tables
   plain = {r.overrides["movement.cost"]: r for r in cases["case1"]}
   stable = {r.overrides["movement.cost"]: r for r in cases["case2"]}
   t4 = tables.table4({c: r.metrics for c, r in plain.items()})
@@ -636,8 +630,6 @@ def reproduce(out_dir, progress: bool = True, extra_writers=()) -> pathlib.Path:
   ``extra_writers`` are callables ``f(folder)`` run inside the temporary
   output folder before it is renamed into place (the CLI adds the videos).
   """
-  from mjtrunk._io import write_json_atomic, write_text_atomic
-  from mjtrunk.report import tables
   cases = run_paper_cases(progress)
   with _AtomicFolder(out_dir) as tmp:
     write_json_atomic(tmp / "summary.json", paper_summary(cases))
