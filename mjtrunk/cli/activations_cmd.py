@@ -17,7 +17,7 @@ from mjtrunk.errors import InputError
 
 
 def planned_trajectory(model, cost: str, target=(math.pi / 3, 0.0, 0.0), duration_s: float = 1.0,
-                       dt_s: float = 0.01):
+                       dt_s: float = 0.001):
   """The optimal rest-to-rest trajectory from upright for ``cost`` (:func:`mjtrunk.trajectory.optimize`)."""
   from mjtrunk import trajectory
   return trajectory.optimize(cost, start=(0.0, 0.0, 0.0), target=tuple(target), duration_s=duration_s, dt_s=dt_s,
