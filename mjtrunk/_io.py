@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -9,24 +10,37 @@ import math
 import os
 import pathlib
 import tempfile
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
 
-def write_text_atomic(path: str | os.PathLike, text: str) -> pathlib.Path:
-  """Write ``text`` to ``path`` via a temporary file in the same folder."""
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[pathlib.Path]:
+  """A temporary path beside ``path`` (same suffix) that replaces ``path`` on success.
+
+  Write to the yielded path; when the block ends without an exception it is
+  renamed onto ``path``, otherwise it is removed and ``path`` is untouched.
+  """
   path = pathlib.Path(path)
   path.parent.mkdir(parents=True, exist_ok=True)
-  fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+  fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix or ".tmp")
+  os.close(fd)
+  tmp = pathlib.Path(tmp)
   try:
-    with os.fdopen(fd, "w", newline="") as f:
-      f.write(text)
+    yield tmp
     os.replace(tmp, path)
   except BaseException:
-    pathlib.Path(tmp).unlink(missing_ok=True)
+    tmp.unlink(missing_ok=True)
     raise
-  return path
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> pathlib.Path:
+  """Write ``text`` to ``path`` via a temporary file in the same folder."""
+  with atomic_path(path) as tmp:
+    with open(tmp, "w", newline="") as f:
+      f.write(text)
+  return pathlib.Path(path)
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> pathlib.Path:

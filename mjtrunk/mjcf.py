@@ -38,6 +38,8 @@ import sys
 
 import numpy as np
 
+from mjtrunk._io import write_text_atomic
+
 MODELS_DIR_NAME = "models"
 MUSCLE_TABLE = "muscles.csv"
 MODEL_FILE = "trunk18.xml"
@@ -273,9 +275,7 @@ def main(argv: list[str] | None = None) -> int:
       print(f"{out} is stale: run python -m mjtrunk.mjcf", file=sys.stderr)
       return 1
     return 0
-  tmp = out.with_suffix(".tmp")
-  tmp.write_text(text)
-  tmp.replace(out)
+  write_text_atomic(out, text)
   return 0
 
 

@@ -45,13 +45,13 @@ import math
 import os
 import pathlib
 import shutil
-import tempfile
 from typing import Any, Iterator, Sequence
 
 import mujoco
 import numpy as np
 
 from mjtrunk import model as model_lib
+from mjtrunk._io import atomic_path
 from mjtrunk.errors import InputError
 
 CAMERAS = ("side", "front", "both")
@@ -606,14 +606,11 @@ def render_frames(inp: RenderInput, renderer: TrunkRenderer, *, fps: float = 30.
         perturbation_scale_nm=scale, caption=_caption_lines(inp, k, float(t), compact))
 
 
-def _atomic_target(out: str | os.PathLike, suffix: str) -> tuple[pathlib.Path, pathlib.Path]:
+def _check_suffix(out: str | os.PathLike, suffix: str) -> pathlib.Path:
   out = pathlib.Path(out)
   if out.suffix.lower() != suffix:
     raise InputError(f"out: expected a {suffix} file name, got {str(out)!r}")
-  out.parent.mkdir(parents=True, exist_ok=True)
-  fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=suffix)
-  os.close(fd)
-  return out, pathlib.Path(tmp)
+  return out
 
 
 def render_video(inp: RenderInput, out: str | os.PathLike, *, fps: float = 30.0,
@@ -640,8 +637,8 @@ def render_video(inp: RenderInput, out: str | os.PathLike, *, fps: float = 30.0,
     renderer = TrunkRenderer(size, camera)
   try:
     ensure_ffmpeg()
-    out, tmp = _atomic_target(out, ".mp4")
-    try:
+    out = _check_suffix(out, ".mp4")
+    with atomic_path(out) as tmp:
       frames = render_frames(inp, renderer, fps=fps)
       if progress:
         from tqdm import tqdm
@@ -649,10 +646,6 @@ def render_video(inp: RenderInput, out: str | os.PathLike, *, fps: float = 30.0,
       with mediapy.VideoWriter(tmp, shape=(renderer.height, renderer.width), fps=fps) as writer:
         for image in frames:
           writer.add_image(image)
-      os.replace(tmp, out)
-    except BaseException:
-      tmp.unlink(missing_ok=True)
-      raise
   finally:
     if own:
       renderer.close()
@@ -727,13 +720,9 @@ def render_stills(inp: RenderInput, out: str | os.PathLike, *, times_s=None, n: 
   finally:
     if own:
       renderer.close()
-  out, tmp = _atomic_target(out, ".png")
-  try:
+  out = _check_suffix(out, ".png")
+  with atomic_path(out) as tmp:
     Image.fromarray(strip).save(tmp, format="PNG")
-    os.replace(tmp, out)
-  except BaseException:
-    tmp.unlink(missing_ok=True)
-    raise
   return out
 
 

@@ -83,7 +83,7 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 
 from mjtrunk import experiments, scenario as scenario_mod, simulate
-from mjtrunk._io import write_json_atomic, write_text_atomic
+from mjtrunk._io import atomic_path, write_json_atomic, write_text_atomic
 from mjtrunk.errors import InputError, NumericalError
 from mjtrunk.report import injury
 
@@ -881,8 +881,6 @@ def _figures(sweep: Sweep, rows: list[dict], folder: pathlib.Path) -> list[pathl
 
 
 def _save(fig, path: pathlib.Path) -> pathlib.Path:
-  path.parent.mkdir(parents=True, exist_ok=True)
-  tmp = path.with_name(f".{path.stem}.tmp.png")
-  fig.savefig(tmp, dpi=120)
-  os.replace(tmp, path)
+  with atomic_path(path) as tmp:
+    fig.savefig(tmp, dpi=120)
   return path

@@ -17,13 +17,12 @@ Angles are shown in degrees (a plotting convenience).
 
 from __future__ import annotations
 
-import os
 import pathlib
-import tempfile
 
 import numpy as np
 
 from mjtrunk import trajectory as _trajectory
+from mjtrunk._io import atomic_path
 
 COST_LABELS = {"min_jerk": "minimum jerk", "min_peak_torque": "minimum peak torque",
                "min_energy": "minimum energy"}
@@ -38,17 +37,9 @@ def _pyplot():
 
 def save_figure(fig, path) -> pathlib.Path:
   """Save a matplotlib figure atomically (temporary file in the same folder, then rename)."""
-  path = pathlib.Path(path)
-  path.parent.mkdir(parents=True, exist_ok=True)
-  fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-  os.close(fd)
-  try:
+  with atomic_path(path) as tmp:
     fig.savefig(tmp, dpi=150, bbox_inches="tight")
-    os.replace(tmp, path)
-  except BaseException:
-    pathlib.Path(tmp).unlink(missing_ok=True)
-    raise
-  return path
+  return pathlib.Path(path)
 
 
 def figure_basis(n_functions: int = 4, path=None):
