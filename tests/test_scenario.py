@@ -79,6 +79,9 @@ mass_kg = 80
     ("name = '../../etc'\n", r"^name: expected 1-80 letters"),
     ("movement = 3\n", r"^movement: expected a table, got int$"),
     ("[movement\n", r"^scenario s\.toml: invalid TOML"),
+    ('[vary]\n"reflex.gian" = [1]\n', r"^vary\.reflex\.gian: not a scenario field"),
+    ('[vary]\n"reflex.gain" = []\n', r"^vary\.reflex\.gain: expected a non-empty list"),
+    ('[vary]\n"reflex.gain" = [1, -2]\n', r"^vary\.reflex\.gain\[1\]: expected a number in \[0, 10000\]"),
 ])
 def test_bad_scenarios_name_the_key_path(tmp_path, text, message):
   with pytest.raises(InputError, match=message):
@@ -167,16 +170,6 @@ def test_vary_expands_to_a_grid_in_written_order(tmp_path):
                                       {"reflex.gain": 0.0, "reflex.delay_ms": 30.0}]
   assert len(runs) == 6 and runs[-1][1]["reflex.delay_ms"] == 30.0 and runs[-1][1]["vary"] == {}
   assert scenario.default().variants()[0][0] == {}
-
-
-@pytest.mark.parametrize("text, message", [
-    ('[vary]\n"reflex.gian" = [1]\n', r"^vary\.reflex\.gian: not a scenario field"),
-    ('[vary]\n"reflex.gain" = []\n', r"^vary\.reflex\.gain: expected a non-empty list"),
-    ('[vary]\n"reflex.gain" = [1, -2]\n', r"^vary\.reflex\.gain\[1\]: expected a number in \[0, 10000\]"),
-])
-def test_bad_vary_is_a_clean_error(tmp_path, text, message):
-  with pytest.raises(InputError, match=message):
-    scenario.load(_write(tmp_path, text))
 
 
 def test_indexed_key_paths():
