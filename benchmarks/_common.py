@@ -12,23 +12,23 @@ from typing import Callable
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
 
-def best_of(fn: Callable[[], object], repeats: int = 5) -> float:
-  """Minimum wall time of ``repeats`` calls, s (the least noisy estimate on a shared machine)."""
+def _wall_times(fn: Callable[[], object], repeats: int) -> list[float]:
   times = []
   for _ in range(repeats):
     t0 = time.perf_counter()
     fn()
     times.append(time.perf_counter() - t0)
-  return min(times)
+  return times
+
+
+def best_of(fn: Callable[[], object], repeats: int = 5) -> float:
+  """Minimum wall time of ``repeats`` calls, s (the least noisy estimate on a shared machine)."""
+  return min(_wall_times(fn, repeats))
 
 
 def median_of(fn: Callable[[], object], repeats: int = 5) -> float:
-  times = []
-  for _ in range(repeats):
-    t0 = time.perf_counter()
-    fn()
-    times.append(time.perf_counter() - t0)
-  return statistics.median(times)
+  """Median wall time of ``repeats`` calls, s."""
+  return statistics.median(_wall_times(fn, repeats))
 
 
 def machine() -> str:
